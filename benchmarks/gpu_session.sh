@@ -14,8 +14,10 @@ timeout ${T_BENCH:-120} python3 benchmarks/throughput.py --device cuda --particl
 tail -2 "$OUT/throughput.log"
 timeout ${T_VAL:-200} python3 benchmarks/validation_runs.py --device cuda --dam-break 20 40 80 --out "$OUT/val" > "$OUT/val.log" 2>&1
 tail -3 "$OUT/val.log" | cut -c1-400
+if [ "${HYDRO:-0}" = 1 ]; then
 for g in standard symmetric conservative; do for re in 2.1 3.1; do for tau in 0.02 0.005; do
   timeout 60 python3 benchmarks/validation_runs.py --device cuda --hydrostatic 0.02 --set pressure_gradient=$g --set re_ratio=$re \
     --set damping_tau=$tau --set length=0.3 --set width=0.3 --set artificial_viscosity=0.1 --out "$OUT/val" >> "$OUT/hydro.log" 2>&1
 done; done; done
-grep -c '"case": "hydrostatic"' "$OUT/val/runs.jsonl"
+fi
+grep -c -s '"case": "hydrostatic"' "$OUT/val/runs.jsonl"

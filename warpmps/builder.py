@@ -18,6 +18,8 @@ class SceneBuilder:
         self.d0 = float(d0)
         self.rho0 = float(rho0)
         self._x, self._v, self._kind, self._d, self._rho, self._body = [], [], [], [], [], []
+        self._rest = []
+        self.bodies = []  # per body: dict(mass, inv_inertia, q, v, w, name)
 
     @property
     def count(self):
@@ -37,7 +39,49 @@ class SceneBuilder:
         v = np.zeros((n, 3)) if velocity is None else np.broadcast_to(np.asarray(velocity, np.float64), (n, 3))
         self._v.append(np.array(v))
         self._body.append(np.full(n, body, np.int32))
+        self._rest.append(np.zeros((n, 3)))
         return slice(self.count - n, self.count)
+
+    def add_body(self, shape, position, orientation=(0.0, 0.0, 0.0, 1.0), velocity=(0.0, 0.0, 0.0),
+                 angular_velocity=(0.0, 0.0, 0.0), name="body"):
+        """Append a rigid body and return its index.
+
+        Args:
+            shape: a :class:`warpmps.bodies.BodyShape` (particle offsets in the body frame, kinds
+                ``rigid`` / ``small_rigid``, diameters (m), density (kg/m^3)).
+            position (m): world position of the shape's origin; orientation: unit quaternion
+                (x, y, z, w), body frame to world.
+            velocity (m/s): velocity of the centre of mass; angular_velocity (rad/s), world frame.
+        """
+        from .bodies import body_mass_properties, quat_to_matrix
+
+        q = np.asarray(orientation, np.float64)
+        if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0:
+            raise ValueError(f"orientation = {orientation!r} must be a non-zero quaternion (x, y, z, w)")
+        q = q / np.linalg.norm(q)
+        pos = np.asarray(position, np.float64).reshape(3)
+        vel = np.asarray(velocity, np.float64).reshape(3)
+        omega = np.asarray(angular_velocity, np.float64).reshape(3)
+        for name_, val in (("position", pos), ("velocity", vel), ("angular_velocity", omega)):
+            if not np.all(np.isfinite(val)):
+                raise ValueError(f"{name_} = {val!r} must be three finite numbers")
+        mass, com, inv_inertia, inertia = body_mass_properties(shape)
+        rot = quat_to_matrix(q)
+        rest = shape.points - com
+        world = pos + (shape.points) @ rot.T
+        com_world = pos + rot @ com
+        k = len(self.bodies)
+        omega = rot @ inv_inertia @ inertia @ rot.T @ omega  # no spin about an axis without inertia (collinear body)
+        u = vel + np.cross(omega, (rest @ rot.T))
+        for kind in np.unique(shape.kinds):
+            sel = shape.kinds == kind
+            self.add_particles(world[sel], str(kind), diameter=shape.diameters[sel], density=shape.density,
+                               velocity=u[sel], body=k)
+            self._rest[-1] = rest[sel]
+        self.bodies.append({"mass": mass, "inv_inertia": inv_inertia, "q": np.concatenate([com_world, q]), "v": vel,
+                            "w": omega, "L": rot @ inertia @ rot.T @ omega,
+                            "name": name, "volume": float(np.sum(shape.diameters**3))})
+        return k
 
     def lattice(self, lo, hi, d=None):
         """Cell centres of a lattice of spacing d filling the box [lo, hi)."""
@@ -121,6 +165,10 @@ class SceneBuilder:
             sound_speed=sound_speed,
             domain_lo=lo - margin,
             domain_hi=hi + margin,
+            rest=np.concatenate(self._rest),
+            body_mass=[b["mass"] for b in self.bodies] or None,
+            body_inv_inertia=[b["inv_inertia"] for b in self.bodies] or None,
         )
-        state = State(model, x, np.concatenate(self._v))
+        state = State(model, x, np.concatenate(self._v), body_q=[b["q"] for b in self.bodies] or None,
+                      body_v=[b["v"] for b in self.bodies] or None, body_w=[b["w"] for b in self.bodies] or None, body_L=[b["L"] for b in self.bodies] or None)
         return model, state

@@ -86,6 +86,12 @@ class SolverConfig:
         speed_limit: guard bound on particle speed (m/s); None means the sound speed.
         domain_margin: guard domain = the scene's bounding box grown by this (m); None: 25 % of
             the box's largest side.
+        contact_stiffness: k of the solid contact pressure p_c = k rho0 c^2 (d_ij / r - 1) between
+            body particles and other bodies' or boundary particles (> 0; 1: the water's stiffness).
+        contact_damping: zeta, the normal damping of a contact as a fraction of critical, in [0, 2].
+        friction_mu: friction coefficient mu of eq. 9 (0: no friction stage), in [0, 2].
+        friction_gamma: contact-area parameter gamma of eq. 9 (area gamma pi d^2), in (0, 1];
+            mu gamma pi = 0.157 with the defaults (the paper's value).
         reorder_interval: reorder particle arrays by cell every this many steps (0: never).
         grid_dim: hash-grid size per axis (cells).
     """
@@ -116,6 +122,10 @@ class SolverConfig:
     dt_max: float = 1.0e-3
     speed_limit: typing.Optional[float] = None
     domain_margin: typing.Optional[float] = None
+    contact_stiffness: float = 1.0
+    contact_damping: float = 0.5
+    friction_mu: float = 0.25
+    friction_gamma: float = 0.2
     reorder_interval: int = 200
     grid_dim: int = 128
 
@@ -155,6 +165,10 @@ class SolverConfig:
             check_range("speed_limit", self.speed_limit, 0.0, None, lo_open=True)
         if self.domain_margin is not None:
             check_range("domain_margin", self.domain_margin, 0.0, None)
+        check_range("contact_stiffness", self.contact_stiffness, 0.0, 100.0, lo_open=True)
+        check_range("contact_damping", self.contact_damping, 0.0, 2.0)
+        check_range("friction_mu", self.friction_mu, 0.0, 2.0)
+        check_range("friction_gamma", self.friction_gamma, 0.0, 1.0, lo_open=True)
         check_range("reorder_interval", self.reorder_interval, 0, None)
         check_range("grid_dim", self.grid_dim, 8, 1024)
 

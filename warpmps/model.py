@@ -54,12 +54,18 @@ class Model:
         particle_density (float32, kg/m^3): rho_i in the momentum equation.
         particle_body (int32): rigid body index, -1 for none.
         particle_id (int32): stable particle id (unchanged by reordering).
+        particle_rest (vec3, m): a body particle's offset from its body's centre of mass, in the
+            body frame (zero for other particles).
+        body_count: number of rigid bodies; body_mass (numpy [K], kg); body_inv_inertia
+            (mat33 [max(K, 1)], 1/(kg m^2)): pseudo-inverse of the inertia tensor about the centre of
+            mass, in the body frame.
         n0, lap_norm: ideal-lattice constants (dimensionless).
         d0 (m): reference diameter; params: the MPSParams struct passed to kernels.
         domain_lo, domain_hi (m): guard box.
     """
 
-    def __init__(self, *, device, kind, diameter, density, body, capacity, d0, solver, sound_speed, domain_lo, domain_hi):
+    def __init__(self, *, device, kind, diameter, density, body, capacity, d0, solver, sound_speed, domain_lo, domain_hi,
+                 rest=None, body_mass=None, body_inv_inertia=None):
         self.device = wp.get_device(device)
         n = len(kind)
         if capacity < n:
@@ -83,6 +89,22 @@ class Model:
         self.particle_density = wp.array(padded(density, np.float32, solver.rho0), dtype=float, device=self.device)
         self.particle_body = wp.array(padded(body, np.int32, -1), dtype=wp.int32, device=self.device)
         self.particle_id = wp.array(np.arange(self.capacity, dtype=np.int32), dtype=wp.int32, device=self.device)
+        rest = np.zeros((n, 3)) if rest is None else np.asarray(rest, np.float64).reshape(n, 3)
+        rest_padded = np.zeros((self.capacity, 3), np.float32)
+        rest_padded[:n] = rest
+        self.particle_rest = wp.array(rest_padded, dtype=wp.vec3, device=self.device)
+
+        # rigid bodies
+        self.body_count = 0 if body_mass is None else len(body_mass)
+        nb = max(self.body_count, 1)  # arrays of length >= 1 so that they can be passed around
+        bm = np.zeros(nb, np.float64)
+        bi = np.zeros((nb, 3, 3), np.float32)
+        if self.body_count:
+            bm[: self.body_count] = body_mass
+            bi[: self.body_count] = np.asarray(body_inv_inertia, np.float64).reshape(-1, 3, 3)
+        self.body_mass = bm[: self.body_count].copy()
+        self.body_inv_inertia = wp.array(bi, dtype=wp.mat33, device=self.device)
+        self.small_particles = bool(np.any(np.isin(kind, [KIND_NAMES["small_rigid"], KIND_NAMES["small_wall"]])))
 
         self.d_max = float(np.max(diameter)) if n else float(d0)
         self.n0, self.n0_grad, self.lap_norm = lattice_constants(solver.re_ratio, solver.re_lap_ratio)
@@ -111,7 +133,8 @@ class Model:
 
     def per_particle_arrays(self):
         """Arrays permuted together when particles are reordered."""
-        return [self.particle_kind, self.particle_diameter, self.particle_volume, self.particle_density, self.particle_body, self.particle_id]
+        return [self.particle_kind, self.particle_diameter, self.particle_volume, self.particle_density, self.particle_body, self.particle_id,
+                self.particle_rest]
 
     def kind_count(self, name: str) -> int:
         k = self.particle_kind.numpy()[: self.initial_count]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .kernels import collision, damping, gauges, guard, integration, neighbors, number_density, pressure, pressure_gradient, pressure_min, probes, reorder, timestep, viscosity
+from .kernels import collision, contact, damping, friction, rigid, gauges, guard, integration, neighbors, number_density, pressure, pressure_gradient, pressure_min, probes, reorder, timestep, viscosity
 
 
 def _launch(kernel, dim, inputs, outputs, device):
@@ -31,13 +31,13 @@ def launch_pressure_min(model, grid, count, x, p, p_min_out):
 
 def launch_pressure_gradient(model, grid, count, mode, alpha_rho_c_d, x, v, p, p_min, a_out):
     _launch(pressure_gradient.pressure_gradient, model.capacity,
-            [grid.id, count, model.params, int(mode), float(alpha_rho_c_d), model.d0, model.particle_kind, model.particle_diameter,
+            [grid.id, count, model.params, int(mode), float(alpha_rho_c_d), model.d0, model.particle_kind, model.particle_body, model.particle_diameter,
              model.particle_volume, model.particle_density, x, v, p, p_min], [a_out], model.device)
 
 
 def launch_viscosity(model, grid, count, x, v, a_out):
     _launch(viscosity.viscosity, model.capacity,
-            [grid.id, count, model.params, model.particle_kind, model.particle_diameter, model.particle_volume, x, v], [a_out], model.device)
+            [grid.id, count, model.params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x, v], [a_out], model.device)
 
 
 def launch_predictor(model, count, dt, time, x, v, a_visc, x_star, v_star):
@@ -107,9 +107,47 @@ def launch_kinetic_energy(model, count, v, energy, speed_max):
 
 def launch_collision(model, grid, count, alpha, restitution, dt, x, v, x_out, v_out):
     _launch(collision.collision, model.capacity,
-            [grid.id, count, model.params, float(alpha), float(restitution), dt, model.particle_kind, model.particle_diameter,
+            [grid.id, count, model.params, float(alpha), float(restitution), dt, model.particle_kind, model.particle_body, model.particle_diameter,
              model.particle_volume, model.particle_density, x, v], [x_out, v_out], model.device)
 
 
 def launch_damping(model, count, t_damp, tau, time, dt, v):
     _launch(damping.damping, model.capacity, [count, float(t_damp), float(tau), time, dt, model.particle_kind], [v], model.device)
+
+
+def launch_contact(model, grid, count, contact_params, x, v, a_out):
+    _launch(contact.contact, model.capacity,
+            [grid.id, count, contact_params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume,
+             model.particle_density, x, v], [a_out], model.device)
+
+
+def launch_friction(model, grid, count, contact_params, dt, x, v, a_out):
+    _launch(friction.friction, model.capacity,
+            [grid.id, count, contact_params, dt, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume,
+             model.particle_density, x, v], [a_out], model.device)
+
+
+def launch_rigid_sum(model, count, dt, body_q, body_v, body_w, v, a_contact, a_friction, body_mass, body_momentum, body_angular_momentum):
+    body_mass.zero_()
+    body_momentum.zero_()
+    body_angular_momentum.zero_()
+    _launch(rigid.rigid_sum, model.capacity,
+            [count, dt, model.particle_body, model.particle_volume, model.particle_density, model.particle_rest, body_q, body_v, body_w, v, a_contact, a_friction],
+            [body_mass, body_momentum, body_angular_momentum], model.device)
+
+
+def launch_rigid_update(model, dt, body_q, body_v, body_w, body_L, body_mass, body_momentum, body_angular_momentum,
+                        body_q_new, body_v_new, body_w_new, body_L_new):
+    _launch(rigid.rigid_update, model.body_count,
+            [dt, model.body_inv_inertia, body_q, body_v, body_w, body_L, body_mass, body_momentum, body_angular_momentum],
+            [body_q_new, body_v_new, body_w_new, body_L_new], model.device)
+
+
+def launch_rigid_scatter(model, count, body_q_new, body_v_new, body_w_new, x_new, v_new):
+    _launch(rigid.rigid_scatter, model.capacity, [count, model.particle_body, model.particle_rest, body_q_new, body_v_new, body_w_new],
+            [x_new, v_new], model.device)
+
+
+def launch_body_commit(model, guard_key, body_q_new, body_v_new, body_w_new, body_L_new, body_q, body_v, body_w, body_L):
+    _launch(rigid.body_commit, model.body_count, [guard_key, body_q_new, body_v_new, body_w_new, body_L_new], [body_q, body_v, body_w, body_L],
+            model.device)

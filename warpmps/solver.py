@@ -15,6 +15,11 @@ One step, in the order of the method (BRIEF sections 2-3):
     pressure_gradient a^p = -grad p / rho (eq. 2)
     corrector        u(t+dt) = u* + dt a^p,  x(t+dt) = x* + dt^2 a^p
     damping          initial-state velocity relaxation               (only if the scene asks)
+    contact          solid contact between bodies and walls          (only with rigid bodies)
+    friction         eq. 9 friction at those contacts                (only with bodies and mu > 0)
+    rigid_sum        per-body mass, momentum, angular momentum (eq. 10-13, atomic reductions)
+    rigid_update     per-body centre of mass and quaternion (eq. 12-18)
+    rigid_scatter    body particles placed from the rest shape (eq. 19-21)
     guard            non-finite / out of domain / too fast -> trip key; speed max for next dt
     <scene stages>   e.g. probes
     commit           copy the new state over the old unless the guard tripped; advance the clock
@@ -33,7 +38,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .kernels import collision, common, damping, guard as guard_kernels, integration, number_density, pressure, pressure_gradient, pressure_min, probes, timestep, viscosity
+from .kernels import collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, number_density, pressure, pressure_gradient, pressure_min, probes, timestep, viscosity
 from .kernels.timestep import TimestepParams
 
 CAUSES = {0: "non-finite value", 1: "particle left the domain", 2: "speed above the limit"}
@@ -149,16 +154,52 @@ class Solver:
         st.append(Stage("corrector", lambda: ops.launch_corrector(m, c, s.dt, self.x_star, self.v_star, self.a_p, self.x_new, self.v_new), [integration]))
         if cfg.damping_time > 0.0:
             st.append(Stage("damping", lambda: ops.launch_damping(m, c, cfg.damping_time, cfg.damping_tau, s.time, s.dt, self.v_new), [damping]))
+        if m.body_count:
+            st += self._rigid_stages()
         st.append(Stage("guard", lambda: ops.launch_guard(m, c, self.speed_limit, self.x_new, self.v_new, self.p_new, self.speed_max, self.guard_key), [guard_kernels]))
         for make in extra:  # scene stages: callables solver -> Stage or None
             stage = make(self)
             if stage is not None:
                 st.append(stage)
-        st.append(Stage("commit", self._commit, [integration]))
+        st.append(Stage("commit", self._commit, [integration, rigid] if m.body_count else [integration]))
+        return st
+
+    def _rigid_stages(self):
+        m, s, cfg = self.model, self.state, self.config
+        c, dev, cap, nb = s.particle_count, m.device, m.capacity, max(m.body_count, 1)
+        cp = contact.ContactParams()
+        cp.pressure_scale = cfg.contact_stiffness * cfg.rho0 * m.sound_speed**2
+        cp.area_factor = cfg.friction_gamma * math.pi
+        cp.damping_ratio = cfg.contact_damping
+        cp.mu = cfg.friction_mu
+        cp.query_radius = 1.1 * m.d_max
+        self.contact_params = cp
+        self.a_contact = wp.zeros(cap, dtype=wp.vec3, device=dev)
+        self.a_friction = wp.zeros(cap, dtype=wp.vec3, device=dev)
+        self.body_q_new = wp.zeros(nb, dtype=wp.transform, device=dev)
+        self.body_v_new = wp.zeros(nb, dtype=wp.vec3, device=dev)
+        self.body_w_new = wp.zeros(nb, dtype=wp.vec3, device=dev)
+        self.body_L_new = wp.zeros(nb, dtype=wp.vec3, device=dev)
+        self.body_mass_sum = wp.zeros(nb, dtype=float, device=dev)
+        self.body_momentum = wp.zeros(nb, dtype=wp.vec3, device=dev)
+        self.body_angular_momentum = wp.zeros(nb, dtype=wp.vec3, device=dev)
+        st = [Stage("contact", lambda: ops.launch_contact(m, self.grid, c, cp, self.x_new, self.v_new, self.a_contact), [contact])]
+        if cfg.friction_mu > 0.0:
+            st.append(Stage("friction", lambda: ops.launch_friction(m, self.grid, c, cp, s.dt, self.x_new, self.v_new, self.a_friction), [friction]))
+        st.append(Stage("rigid_sum", lambda: ops.launch_rigid_sum(m, c, s.dt, s.body_q, s.body_v, s.body_w, self.v_new, self.a_contact, self.a_friction,
+                                                                  self.body_mass_sum, self.body_momentum, self.body_angular_momentum), [rigid]))
+        st.append(Stage("rigid_update", lambda: ops.launch_rigid_update(m, s.dt, s.body_q, s.body_v, s.body_w, s.body_L, self.body_mass_sum, self.body_momentum,
+                                                                        self.body_angular_momentum, self.body_q_new, self.body_v_new,
+                                                                        self.body_w_new, self.body_L_new), [rigid]))
+        st.append(Stage("rigid_scatter", lambda: ops.launch_rigid_scatter(m, c, self.body_q_new, self.body_v_new, self.body_w_new,
+                                                                          self.x_new, self.v_new), [rigid]))
         return st
 
     def _commit(self):
         m, s = self.model, self.state
+        if m.body_count:
+            ops.launch_body_commit(m, self.guard_key, self.body_q_new, self.body_v_new, self.body_w_new, self.body_L_new,
+                                   s.body_q, s.body_v, s.body_w, s.body_L)
         ops.launch_commit(m, s.particle_count, self.guard_key, self.x_new, self.v_new, self.n_new, self.p_new, s.particle_x, s.particle_v, s.particle_n, s.particle_p)
         ops.launch_advance_clock(m, self.guard_key, s.dt, self.time_end, self.x_new, self.v_new, s.time, s.step, self.trip_xv, self.trip_dt)
 

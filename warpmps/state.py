@@ -17,9 +17,14 @@ class State:
         particle_count (int32[1]): number of active particles.
         time (float64[1], s), step (int32[1]): clock, on the device.
         dt (float32[2], s): the last step taken, and that step before its clip at an output time.
+        body_q (transform [max(K, 1)]): each body's centre of mass (m) and orientation (unit
+            quaternion x, y, z, w), body frame to world.
+        body_v (vec3, m/s), body_w (vec3, rad/s): linear velocity of the centre of mass and
+            angular velocity of each body; body_L (vec3, kg m^2/s): angular momentum about the
+            centre of mass (world frame), omega = I^+ L.
     """
 
-    def __init__(self, model, x, v):
+    def __init__(self, model, x, v, body_q=None, body_v=None, body_w=None, body_L=None):
         dev = model.device
         cap = model.capacity
         n = len(x)
@@ -41,6 +46,19 @@ class State:
         self.time = wp.zeros(1, dtype=wp.float64, device=dev)
         self.step = wp.zeros(1, dtype=wp.int32, device=dev)
         self.dt = wp.zeros(2, dtype=float, device=dev)
+        nb = max(model.body_count, 1)
+
+        def body_array(a, width, dtype, fill):
+            out = np.zeros((nb, width), np.float32)
+            out[:] = fill
+            if a is not None and model.body_count:
+                out[: model.body_count] = np.asarray(a, np.float64).reshape(-1, width)
+            return wp.array(out, dtype=dtype, device=dev)
+
+        self.body_q = body_array(body_q, 7, wp.transform, (0, 0, 0, 0, 0, 0, 1))
+        self.body_v = body_array(body_v, 3, wp.vec3, 0.0)
+        self.body_w = body_array(body_w, 3, wp.vec3, 0.0)
+        self.body_L = body_array(body_L, 3, wp.vec3, 0.0)
 
     def per_particle_arrays(self):
         """Arrays permuted together when particles are reordered."""

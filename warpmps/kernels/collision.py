@@ -13,7 +13,7 @@ dissipates the energy of close approaches, which explicit pressure alone does no
 
 import warp as wp
 
-from .common import MPSParams, is_moving, sees
+from .common import MPSParams, interacts, is_moving
 
 
 @wp.kernel
@@ -25,6 +25,7 @@ def collision(
     restitution: float,
     dt: wp.array(dtype=float),
     particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
     particle_diameter: wp.array(dtype=float),
     particle_volume: wp.array(dtype=float),
     particle_density: wp.array(dtype=float),
@@ -41,6 +42,7 @@ def collision(
         particle_v_out[i] = vi
         return
     ki = particle_kind[i]
+    bi = particle_body[i]
     if not is_moving(ki):
         particle_x_out[i] = xi
         particle_v_out[i] = vi
@@ -52,7 +54,7 @@ def collision(
         if j == i or j >= count[0]:
             continue
         kj = particle_kind[j]
-        if not sees(ki, kj):
+        if not interacts(ki, kj, bi, particle_body[j]):
             continue
         rij = particle_x[j] - xi
         r = wp.length(rij)

@@ -70,14 +70,14 @@ def weight(r: float, re: float):
 
 @wp.func
 def is_moving(kind: int):
-    """Particles advanced by the momentum equation (fluid and rigid-body particles)."""
-    return kind == FLUID or kind == RIGID
+    """Particles advanced by the momentum equation (fluid particles and all rigid-body particles)."""
+    return kind == FLUID or kind == RIGID or kind == SMALL_RIGID
 
 
 @wp.func
 def has_pressure(kind: int):
-    """Particles that carry a pressure (fluid, wall, rigid; small particles too)."""
-    return kind != DUMMY
+    """Particles that carry a pressure (fluid, wall, rigid)."""
+    return kind != DUMMY and kind != SMALL_RIGID and kind != SMALL_WALL
 
 
 @wp.func
@@ -86,14 +86,26 @@ def is_small(kind: int):
 
 
 @wp.func
-def sees(kind_i: int, kind_j: int):
-    """Whether particle j enters the sums of particle i.
+def is_solid(kind: int):
+    """Particles that take part in solid contact (bodies and every kind of boundary)."""
+    return kind != FLUID
 
-    Small particles (roots, bridge face) interact with rigid-body particles only: they never
-    enter a water or wall particle's sums, and water never enters theirs.
+
+@wp.func
+def sees(kind_i: int, kind_j: int):
+    """Whether particle j enters the MPS sums (density, pressure, viscosity, collision) of particle i.
+
+    Small particles (roots, bridge face) never enter an MPS sum and have none of their own: they
+    act only in solid contact (:mod:`.contact`, :mod:`.friction`), so they never act on water.
     """
-    if is_small(kind_j):
-        return kind_i == RIGID
-    if is_small(kind_i):
-        return kind_j == RIGID
-    return True
+    return not (is_small(kind_i) or is_small(kind_j))
+
+
+@wp.func
+def interacts(kind_i: int, kind_j: int, body_i: int, body_j: int):
+    """Whether j exerts a force on i in the momentum sums (pressure gradient, viscosity,
+    collision): as :func:`sees`, minus pairs inside one rigid body, whose internal forces the
+    shape matching would cancel anyway (and which, for unequal sizes, do not cancel exactly)."""
+    if body_i >= 0 and body_i == body_j:
+        return False
+    return sees(kind_i, kind_j)

@@ -19,7 +19,7 @@ viscous pressure q_ij of :mod:`.artificial_viscosity` is added to P_ij.
 import warp as wp
 
 from .artificial_viscosity import viscous_pressure
-from .common import DUMMY, MPSParams, is_moving, sees, weight
+from .common import DUMMY, MPSParams, is_moving, interacts, weight
 
 
 @wp.kernel
@@ -31,6 +31,7 @@ def pressure_gradient(
     alpha_rho_c_d: float,
     d0: float,
     particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
     particle_diameter: wp.array(dtype=float),
     particle_volume: wp.array(dtype=float),
     particle_density: wp.array(dtype=float),
@@ -44,6 +45,7 @@ def pressure_gradient(
     if i >= count[0]:
         return
     ki = particle_kind[i]
+    bi = particle_body[i]
     if not is_moving(ki):
         particle_a[i] = wp.vec3(0.0)
         return
@@ -57,7 +59,7 @@ def pressure_gradient(
         if j == i or j >= count[0]:
             continue
         kj = particle_kind[j]
-        if kj == DUMMY or not sees(ki, kj):
+        if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):
             continue
         rij = particle_x[j] - xi
         r2 = wp.dot(rij, rij)

@@ -10,7 +10,7 @@ Dummy particles do not enter the sum; only fluid and rigid particles get an acce
 
 import warp as wp
 
-from .common import DUMMY, MPSParams, is_moving, sees, weight
+from .common import DUMMY, MPSParams, is_moving, interacts, weight
 
 
 @wp.kernel
@@ -19,6 +19,7 @@ def viscosity(
     count: wp.array(dtype=wp.int32),
     params: MPSParams,
     particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
     particle_diameter: wp.array(dtype=float),
     particle_volume: wp.array(dtype=float),
     particle_x: wp.array(dtype=wp.vec3),
@@ -29,6 +30,7 @@ def viscosity(
     if i >= count[0]:
         return
     ki = particle_kind[i]
+    bi = particle_body[i]
     if not is_moving(ki):
         particle_a[i] = wp.vec3(0.0)
         return
@@ -42,7 +44,7 @@ def viscosity(
         if j == i or j >= count[0]:
             continue
         kj = particle_kind[j]
-        if kj == DUMMY or not sees(ki, kj):
+        if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):
             continue
         r = wp.length(particle_x[j] - xi)
         rej = params.re_lap_ratio * particle_diameter[j]

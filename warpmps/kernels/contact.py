@@ -1,0 +1,116 @@
+"""Normal contact between solids: rigid-body particles against particles of other bodies and walls.
+
+A pair (i, j), i a particle of body b_i (``rigid`` or ``small_rigid``) and j a particle of another
+body or a boundary particle (``wall``, ``dummy``, ``small_wall``), is in contact when its distance
+r is below the contact distance d_ij = (d_i + d_j) / 2. Its contact pressure is the linear
+equation of state applied to the MPS weight (eq. 7) with r_e = d_ij,
+
+    p_c = k rho0 c^2 w(r, d_ij) = k rho0 c^2 (d_ij / r - 1),
+
+(k = ``contact_stiffness``; for small overlaps p_c = k rho0 c^2 (d_ij - r) / d_ij, and it grows
+without bound as r -> 0, so no pair can pass through), acting on the contact area
+A = gamma pi d_ij^2 of eq. 9. The force on i is
+
+    F_i = -max(0, p_c A - c_n u_n) e_ij,   e_ij = (x_j - x_i) / r,  u_n = (u_j - u_i) . e_ij,
+
+with the normal damping c_n = 2 zeta sqrt(k_n m_ij) (k_n = k rho0 c^2 A / d_ij the stiffness at
+first contact, m_ij = m_i m_j / (m_i + m_j), m_j = infinity for boundaries) and the total normal
+force never pulling. The force is antisymmetric in (i, j), so contact conserves momentum. This is
+where the solid repulsion of the passively moving solid comes from in this explicit code: in air a
+log particle's number density is below beta n0, so its MPS pressure is zero (BRIEF section 6).
+The output is an acceleration a_i = sum_j F_ij / m_i, projected onto the bodies by
+:mod:`.rigid`.
+"""
+
+import warp as wp
+
+from .common import FLUID, RIGID, SMALL_RIGID, weight
+
+
+@wp.struct
+class ContactParams:
+    """Constants of solid contact and friction (SI units)."""
+
+    pressure_scale: float  # k rho0 c^2 (Pa)
+    area_factor: float  # gamma pi: contact area A = gamma pi d_ij^2 (dimensionless)
+    damping_ratio: float  # zeta, fraction of critical normal damping
+    mu: float  # Coulomb friction coefficient of eq. 9
+    query_radius: float  # largest contact distance in the model (m)
+
+
+@wp.func
+def is_body(kind: int):
+    return kind == RIGID or kind == SMALL_RIGID
+
+
+@wp.func
+def in_contact(kind_i: int, kind_j: int, body_i: int, body_j: int):
+    """i is a body particle and j a boundary particle or a particle of another body."""
+    if not is_body(kind_i) or kind_j == FLUID:
+        return False
+    if is_body(kind_j) and body_j == body_i:
+        return False
+    return True
+
+
+@wp.func
+def pair_mass(m_i: float, m_j: float, kind_j: int):
+    """Reduced mass m_i m_j / (m_i + m_j); m_i for an immovable boundary particle j."""
+    if is_body(kind_j):
+        return m_i * m_j / (m_i + m_j)
+    return m_i
+
+
+@wp.func
+def contact_pressure(params: ContactParams, r: float, d_ij: float):
+    """p_c = k rho0 c^2 (d_ij / r - 1) for 0 < r < d_ij (Pa)."""
+    return params.pressure_scale * weight(r, d_ij)
+
+
+@wp.kernel
+def contact(
+    grid: wp.uint64,
+    count: wp.array(dtype=wp.int32),
+    params: ContactParams,
+    particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
+    particle_diameter: wp.array(dtype=float),
+    particle_volume: wp.array(dtype=float),
+    particle_density: wp.array(dtype=float),
+    particle_x: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
+    particle_a: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    ki = particle_kind[i]
+    if not is_body(ki):
+        particle_a[i] = wp.vec3(0.0)
+        return
+    bi = particle_body[i]
+    xi = particle_x[i]
+    vi = particle_v[i]
+    di = particle_diameter[i]
+    mi = particle_density[i] * particle_volume[i]
+    f = wp.vec3(0.0)
+    for j in wp.hash_grid_query(grid, xi, params.query_radius):
+        if j == i or j >= count[0]:
+            continue
+        kj = particle_kind[j]
+        if not in_contact(ki, kj, bi, particle_body[j]):
+            continue
+        rij = particle_x[j] - xi
+        r = wp.length(rij)
+        dij = 0.5 * (di + particle_diameter[j])
+        if r >= dij or r <= 0.0:
+            continue
+        e = rij / r
+        area = params.area_factor * dij * dij
+        mij = pair_mass(mi, particle_density[j] * particle_volume[j], kj)
+        kn = params.pressure_scale * area / dij
+        cn = 2.0 * params.damping_ratio * wp.sqrt(kn * mij)
+        un = wp.dot(particle_v[j] - vi, e)
+        fn = wp.max(contact_pressure(params, r, dij) * area - cn * un, 0.0)
+        f -= fn * e
+    particle_a[i] = f / mi

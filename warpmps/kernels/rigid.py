@@ -1,0 +1,158 @@
+"""Passively moving solid for many rigid bodies (Koshizuka, Nobe & Oka 1998; eq. 10-21).
+
+Every body particle is first advanced like a water particle with its own density (predictor,
+pressure, corrector), then gets the contact and friction accelerations, which gives its velocity
+u_i = u_new_i + dt (a_contact_i + a_friction_i). Then, per body k, with m_i = rho_i V_i,
+r_i = R_k(t) s_i its offset from the body's centre of mass (s_i the rest offset in the body frame)
+and du_i = u_i - (U_k + omega_k x r_i) its change from the body's rigid motion at t:
+
+    ``rigid_sum`` (reductions over the body's particles, atomic adds):
+        M_k = sum m_i,   dP_k = sum m_i du_i,   dL_k = sum m_i r_i x du_i             (eq. 10-13)
+    ``rigid_update`` (one thread per body):
+        U_k' = U_k + dP_k / M_k,   x_k(t+dt) = x_k(t) + dt (U_k + U_k') / 2       (eq. 10-11)
+        L_k <- L_k + dL_k,   omega = I_k^-1 L_k,   I_k^-1 = R_k I_body^-1 R_k^T      (eq. 12-15)
+        theta = dt |omega|,  q = (omega/|omega| sin(theta/2), cos(theta/2)),  q_k <- q q_k (eq. 16-18)
+        omega_k(t+dt) = R_k(t+dt) I_body^-1 R_k(t+dt)^T L_k
+    ``rigid_scatter`` (one thread per particle):
+        x_i = x_k + R_k s_i,   u_i = U_k + omega_k x R_k s_i                      (eq. 19-21)
+
+L_k + dL_k is eq. 13's sum m_i r_i x u_i, and U_k + dP_k / M_k eq. 10-11's mean velocity; summing
+the changes instead of the velocities keeps float32 round-off relative to the change (summing
+m_i u_i makes the same rounding error every step, and a free body would drift). The
+centroid moves with the mean of the old and new velocities (trapezoidal rule: exact for a constant
+force, so a thrown log follows its parabola; the moved particles' own centroid would be
+x_k + dt U_k', first order). Positions come from the
+rest shape and a unit quaternion, so round-off never deforms a body. The particle velocities are
+the rigid velocities at t+dt (eq. 21 uses the chord (x(t+dt) - x(t))/dt instead), so that the
+next step's L_k equals this one's when no force acts: free bodies keep their angular momentum.
+I_body^-1 is the pseudo-inverse (computed once by the builder), so a body whose particles lie on a
+line (singular inertia tensor) turns only about the axes it has inertia for, without NaN.
+"""
+
+import warp as wp
+
+from .common import NO_TRIP
+
+
+@wp.kernel
+def rigid_sum(
+    count: wp.array(dtype=wp.int32),
+    dt: wp.array(dtype=float),
+    particle_body: wp.array(dtype=wp.int32),
+    particle_volume: wp.array(dtype=float),
+    particle_density: wp.array(dtype=float),
+    particle_rest: wp.array(dtype=wp.vec3),
+    body_q: wp.array(dtype=wp.transform),
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
+    particle_a_contact: wp.array(dtype=wp.vec3),
+    particle_a_friction: wp.array(dtype=wp.vec3),
+    body_mass: wp.array(dtype=float),
+    body_momentum: wp.array(dtype=wp.vec3),
+    body_angular_momentum: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    b = particle_body[i]
+    if b < 0:
+        return
+    m = particle_density[i] * particle_volume[i]
+    r = wp.quat_rotate(wp.transform_get_rotation(body_q[b]), particle_rest[i])
+    du = particle_v[i] + dt[0] * (particle_a_contact[i] + particle_a_friction[i]) - (body_v[b] + wp.cross(body_w[b], r))
+    wp.atomic_add(body_mass, b, m)
+    wp.atomic_add(body_momentum, b, m * du)
+    wp.atomic_add(body_angular_momentum, b, m * wp.cross(r, du))
+
+
+@wp.func
+def world_inverse_inertia(q: wp.quat, inv_inertia_body: wp.mat33):
+    r = wp.quat_to_matrix(q)
+    return r * inv_inertia_body * wp.transpose(r)
+
+
+@wp.kernel
+def rigid_update(
+    dt: wp.array(dtype=float),
+    body_inv_inertia: wp.array(dtype=wp.mat33),
+    body_q: wp.array(dtype=wp.transform),
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+    body_L: wp.array(dtype=wp.vec3),
+    body_mass: wp.array(dtype=float),
+    body_momentum: wp.array(dtype=wp.vec3),
+    body_angular_momentum: wp.array(dtype=wp.vec3),
+    body_q_new: wp.array(dtype=wp.transform),
+    body_v_new: wp.array(dtype=wp.vec3),
+    body_w_new: wp.array(dtype=wp.vec3),
+    body_L_new: wp.array(dtype=wp.vec3),
+):
+    k = wp.tid()
+    tf = body_q[k]
+    mass = body_mass[k]
+    h = dt[0]
+    if mass <= 0.0 or h <= 0.0:  # a body with no active particle (not yet released) stays as it is
+        body_q_new[k] = tf
+        body_v_new[k] = body_v[k]
+        body_w_new[k] = body_w[k]
+        body_L_new[k] = body_L[k]
+        return
+    u = body_v[k] + body_momentum[k] / mass
+    x = wp.transform_get_translation(tf) + (0.5 * h) * (body_v[k] + u)
+    q = wp.transform_get_rotation(tf)
+    ang = body_L[k] + body_angular_momentum[k]
+    inv_i = body_inv_inertia[k]
+    omega = world_inverse_inertia(q, inv_i) * ang
+    w_len = wp.length(omega)
+    if w_len > 0.0:
+        q = wp.normalize(wp.quat_from_axis_angle(omega / w_len, h * w_len) * q)
+    body_q_new[k] = wp.transform(x, q)
+    body_v_new[k] = u
+    body_w_new[k] = world_inverse_inertia(q, inv_i) * ang
+    body_L_new[k] = ang
+
+
+@wp.kernel
+def rigid_scatter(
+    count: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
+    particle_rest: wp.array(dtype=wp.vec3),
+    body_q: wp.array(dtype=wp.transform),
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+    particle_x: wp.array(dtype=wp.vec3),
+    particle_v: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    b = particle_body[i]
+    if b < 0:
+        return
+    tf = body_q[b]
+    r = wp.quat_rotate(wp.transform_get_rotation(tf), particle_rest[i])
+    particle_x[i] = wp.transform_get_translation(tf) + r
+    particle_v[i] = body_v[b] + wp.cross(body_w[b], r)
+
+
+@wp.kernel
+def body_commit(
+    guard_key: wp.array(dtype=wp.int32),
+    body_q_new: wp.array(dtype=wp.transform),
+    body_v_new: wp.array(dtype=wp.vec3),
+    body_w_new: wp.array(dtype=wp.vec3),
+    body_L_new: wp.array(dtype=wp.vec3),
+    body_q: wp.array(dtype=wp.transform),
+    body_v: wp.array(dtype=wp.vec3),
+    body_w: wp.array(dtype=wp.vec3),
+    body_L: wp.array(dtype=wp.vec3),
+):
+    """Body poses and velocities at t+dt replace those at t, unless the guard tripped."""
+    k = wp.tid()
+    if guard_key[0] != NO_TRIP:
+        return
+    body_q[k] = body_q_new[k]
+    body_v[k] = body_v_new[k]
+    body_w[k] = body_w_new[k]
+    body_L[k] = body_L_new[k]
