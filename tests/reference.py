@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-MOVING = ("fluid", "rigid")  # only fluid and rigid particles move (integration docstring)
+MOVING = ("fluid", "rigid", "small_rigid")  # fluid and rigid-body particles move (integration docstring)
 SMALL = ("small_rigid", "small_wall")
 
 
@@ -49,17 +49,32 @@ def _is(kind, names):
     return np.isin(np.asarray(kind), names)
 
 
-def sees(kind):
-    """S[i, j]: whether j enters i's sums (small particles and rigid ones only see each other), j != i."""
+def sees(kind, body=None):
+    """S[i, j]: whether j enters i's MPS sums (j != i): small particles never do and have no sums;
+    a rigid-body particle sees (and is seen by) water and its own body only."""
     kind = np.asarray(kind)
+    n = len(kind)
+    body = np.full(n, -1) if body is None else np.asarray(body)
     small = _is(kind, SMALL)
-    rigid = kind == "rigid"
-    s = np.ones((len(kind), len(kind)), bool)
+    bod = _is(kind, ("rigid", "small_rigid"))
+    fluid = kind == "fluid"
+    s = np.ones((n, n), bool)
+    s[np.ix_(bod, ~fluid)] = False
+    s[np.ix_(~fluid, bod)] = False
+    same = (body[:, None] >= 0) & (body[:, None] == body[None, :])
+    s |= same
     s[:, small] = False
-    s[np.ix_(rigid, small)] = True  # small j enters the sums of rigid i only
     s[small, :] = False
-    s[np.ix_(small, rigid)] = True  # small i sees rigid j only
     np.fill_diagonal(s, False)
+    return s
+
+
+def interacts(kind, body=None):
+    """F[i, j]: whether j exerts a momentum-sum force on i: sees(), minus pairs of one rigid body."""
+    s = sees(kind, body)
+    if body is not None:
+        body = np.asarray(body)
+        s &= ~((body[:, None] >= 0) & (body[:, None] == body[None, :]))
     return s
 
 
@@ -81,7 +96,7 @@ def lattice_sums(re_ratio, re_lap_ratio, dim=3):
 
 
 # ----------------------------------------------------------------------------- number density, EOS
-def number_density(x, d, kind, re_ratio):
+def number_density(x, d, kind, re_ratio, body=None):
     """Eq. 8: n_i = sum_{j != i} [V_j w(r_ij, r_ei) + V_i w(r_ij, r_ej)] / (2 V_i), r_e = re_ratio d;
     j must be seen by i; dummies get n = 0. Returns (n, scale)."""
     d = np.asarray(d, np.float64)
@@ -89,7 +104,7 @@ def number_density(x, d, kind, re_ratio):
     vol = d**3
     re = re_ratio * d
     _, r = pairs(x)
-    s = sees(kind)
+    s = sees(kind, body)
     wi = weight(r, re[:, None])  # w(r_ij, r_ei)
     wj = weight(r, re[None, :])  # w(r_ij, r_ej)
     term = np.where(s, vol[None, :] * wi + vol[:, None] * wj, 0.0)
@@ -121,14 +136,14 @@ def eos_pressure(n, kind, *, n0, rho0, c, eos, gamma, beta, allow_tension):
     return p, np.where(zero, 0.0, scale)
 
 
-def pressure_min(x, d, kind, p, re_ratio):
+def pressure_min(x, d, kind, p, re_ratio, body=None):
     """p_hat_i = min(p_i, min_{j : r_ij < r_ei} p_j) over pressure-carrying (non-dummy) j seen by i.
     Undefined (NaN) for dummy i, which carry no pressure."""
     kind = np.asarray(kind)
     p = np.asarray(p, np.float64)
     _, r = pairs(x)
     re = re_ratio * np.asarray(d, np.float64)
-    m = sees(kind) & (kind != "dummy")[None, :] & (r < re[:, None])
+    m = sees(kind, body) & (kind != "dummy")[None, :] & (r < re[:, None])
     cand = np.where(m, p[None, :], np.inf)
     out = np.minimum(p, cand.min(1))
     out[kind == "dummy"] = np.nan
@@ -142,7 +157,7 @@ def viscous_pressure(alpha_rho_c_d, d0, rij, vij):
     return alpha_rho_c_d * np.maximum(approach, 0.0) / (np.einsum("...k,...k->...", rij, rij) + 0.01 * d0 * d0)
 
 
-def pressure_gradient(x, v, d, kind, rho, p, p_hat, *, mode, alpha_rho_c_d, d0, re_ratio, n0, n0_grad, dim=3):
+def pressure_gradient(x, v, d, kind, rho, p, p_hat, *, body=None, mode, alpha_rho_c_d, d0, re_ratio, n0, n0_grad, dim=3):
     """Eq. 2: a_i = -(1/rho_i) D0/(V_i N) sum_j (P_ij/|r_ij|^2) r_ij V_j W_ij over non-dummy j seen by i,
     r_ij = x_j - x_i; mode 0: P = p_j - p_hat_i, W = w(r, r_ei), N = n0; mode 1: P = p_i + p_j,
     W = w, N = n0; mode 2: P = p_i + p_j, W = r_ei / r (r < r_ei), N = n0_grad. P gets + q_ij when
@@ -156,7 +171,7 @@ def pressure_gradient(x, v, d, kind, rho, p, p_hat, *, mode, alpha_rho_c_d, d0, 
     vol = d**3
     re = re_ratio * d
     rij, r = pairs(x)
-    inside = sees(kind) & (kind != "dummy")[None, :] & (r < re[:, None])
+    inside = interacts(kind, body) & (kind != "dummy")[None, :] & (r < re[:, None])
     rs = np.where(inside, r, 1.0)  # safe divisor
     if mode == 2:
         w = re[:, None] / rs
@@ -190,7 +205,7 @@ def pressure_gradient(x, v, d, kind, rho, p, p_hat, *, mode, alpha_rho_c_d, d0, 
     return a, scale
 
 
-def viscosity(x, v, d, kind, *, nu, re_lap_ratio, lap_norm, dim=3):
+def viscosity(x, v, d, kind, *, body=None, nu, re_lap_ratio, lap_norm, dim=3):
     """Eq. 3-4: nu <lap u>_i = 2 nu D0 / (V_i Lambda_i) sum_j (u_j - u_i)[V_j w(r, r_ei) + V_i w(r, r_ej)]/2,
     r_e = re_lap_ratio d, Lambda_i = lap_norm d_i^2, over non-dummy j seen by i; only fluid and rigid
     particles get an acceleration. Returns (a, scale)."""
@@ -200,7 +215,7 @@ def viscosity(x, v, d, kind, *, nu, re_lap_ratio, lap_norm, dim=3):
     vol = d**3
     re = re_lap_ratio * d
     _, r = pairs(x)
-    ok = sees(kind) & (kind != "dummy")[None, :]
+    ok = interacts(kind, body) & (kind != "dummy")[None, :]
     wi = weight(r, re[:, None])
     wj = weight(r, re[None, :])
     wij = np.where(ok, 0.5 * (vol[None, :] * wi + vol[:, None] * wj), 0.0)
@@ -218,7 +233,7 @@ def viscosity(x, v, d, kind, *, nu, re_lap_ratio, lap_norm, dim=3):
     return a, scale
 
 
-def collision(x, v, d, kind, rho, *, alpha, restitution, dt):
+def collision(x, v, d, kind, rho, *, body=None, alpha, restitution, dt):
     """Collision model: for moving i, pairs seen by i with r < alpha (d_i + d_j)/2 and
     u_n = (u_j - u_i) . e_ij < 0 add (1 + e) m_j/(m_i + m_j) u_n e_ij to u_i (m_j/(m_i+m_j) = 1 for
     non-moving j), all from the velocities before the pass; x_i' = x_i + dt (u_i' - u_i).
@@ -230,7 +245,7 @@ def collision(x, v, d, kind, rho, *, alpha, restitution, dt):
     m = np.asarray(rho, np.float64) * d**3
     rij, r = pairs(x)
     lim = alpha * 0.5 * (d[:, None] + d[None, :])
-    close = sees(kind) & (r < lim) & (r > 0.0)
+    close = interacts(kind, body) & (r < lim) & (r > 0.0)
     rs = np.where(close, r, 1.0)
     e = rij / rs[:, :, None]
     un = np.einsum("ijk,ijk->ij", v[None, :, :] - v[:, None, :], e)

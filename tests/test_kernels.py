@@ -65,6 +65,11 @@ class Cloud:
     d: np.ndarray  # [N] float32-exact, m
     rho: np.ndarray  # [N] float32-exact, kg/m^3
     v: np.ndarray  # [N, 3] float32-exact, m/s
+    body: np.ndarray = None  # [N] rigid body index (-1: none); rigid and small_rigid particles are split among 3 bodies
+
+    def __post_init__(self):
+        if self.body is None:
+            self.body = np.full(len(self.x), -1, np.int32)
 
     @property
     def n(self):
@@ -97,7 +102,8 @@ def make_cloud(seed, shape=(6, 6, 6), centres=(CENTRE,), thresholds=None, all_mo
         v = rng.normal(0.0, 0.5, (n, 3))
         if not all_move:
             v[np.isin(kind, ("wall", "dummy", "small_wall"))] = 0.0  # boundaries are at rest
-        cloud = Cloud(f32(x), kind, f32(d), f32(rho), f32(v))
+        body = np.where(np.isin(kind, ("rigid", "small_rigid")), rng.integers(0, 3, n), -1).astype(np.int32)
+        cloud = Cloud(f32(x), kind, f32(d), f32(rho), f32(v), body)
         if thresholds is None or _clear_of(cloud.x, thresholds(cloud)):
             return cloud
     raise RuntimeError("no clear cloud found")
@@ -116,7 +122,8 @@ class Setup:
 def setup(cloud, device, config, spare=24, seed=1):
     b = SceneBuilder(D0, rho0=config.rho0)
     for i in range(cloud.n):
-        b.add_particles(cloud.x[i], str(cloud.kind[i]), diameter=cloud.d[i], density=cloud.rho[i], velocity=cloud.v[i])
+        b.add_particles(cloud.x[i], str(cloud.kind[i]), diameter=cloud.d[i], density=cloud.rho[i], velocity=cloud.v[i],
+                       body=int(cloud.body[i]))
     model, state = b.finalize(config, C, device, capacity=cloud.n + spare)
     n, cap = cloud.n, model.capacity
     assert cap == n + spare and int(state.particle_count.numpy()[0]) == n
@@ -263,7 +270,7 @@ def test_number_density_pair_values(device):
         (vb * 0.75 + va * 0.225) / (2 * va) + 0.4,  # B (eq. 8, unequal sizes) + dummy at r = 0.15; small particle unseen
         (va * 0.225 + vb * 0.75) / (2 * vb),  # A only (dummy at 0.27 > 0.21, small particle unseen)
         0.0,  # dummy: n = 0
-        0.0,  # small particle sees only rigid particles (the rigid one is 0.3 m away)
+        0.0,  # small particle: no MPS sums (contact only)
         0.0,  # rigid particle: nobody within 0.273 m
     ])
     n_out = sentinel_scalar(s.cap, device)
@@ -280,8 +287,11 @@ def test_number_density(device, re_ratio):
     s = setup(cloud, device, SolverConfig(sound_speed=C, re_ratio=re_ratio))
     n_out = sentinel_scalar(s.cap, device)
     ops.launch_number_density(s.model, s.grid, s.state.particle_count, s.x, n_out)
-    want, scale = ref.number_density(cloud.x, cloud.d, cloud.kind, re_ratio)
+    want, scale = ref.number_density(cloud.x, cloud.d, cloud.kind, re_ratio, body=cloud.body)
     assert np.count_nonzero(want) > s.n // 2 and np.all(want[cloud.kind == "dummy"] == 0)
+    # a body's own particles count in its density: without the body ids some rigid particles differ
+    no_body, _ = ref.number_density(cloud.x, cloud.d, cloud.kind, re_ratio, body=None)
+    assert np.max(np.abs(no_body - want) / np.maximum(scale, 1e-30)) > 1e-2
     assert_close(n_out.numpy()[: s.n], want, scale, RTOL_SUM, f"number_density re_ratio={re_ratio}", cloud.kind)
     assert_untouched(n_out, s.n, "number_density")
 
@@ -324,7 +334,7 @@ def test_pressure_min(device):
     pw = wp.array(padded(p, s.cap, -1e6), dtype=float, device=device)  # inactive slots: lowest of all
     out = sentinel_scalar(s.cap, device)
     ops.launch_pressure_min(s.model, s.grid, s.state.particle_count, s.x, pw, out)
-    want = ref.pressure_min(cloud.x, cloud.d, cloud.kind, p, cfg.re_ratio)
+    want = ref.pressure_min(cloud.x, cloud.d, cloud.kind, p, cfg.re_ratio, body=cloud.body)
     live = cloud.kind != "dummy"
     assert np.count_nonzero(want[live] < p[live]) > s.n // 4
     got = out.numpy()[: s.n].astype(np.float64)
@@ -343,7 +353,7 @@ def test_pressure_gradient(device, mode, alpha):
     rng = np.random.default_rng(7)
     p = random_pressure(cloud, rng)
     if mode == 0:
-        p_hat = f32(ref.pressure_min(cloud.x, cloud.d, cloud.kind, p, cfg.re_ratio))
+        p_hat = f32(ref.pressure_min(cloud.x, cloud.d, cloud.kind, p, cfg.re_ratio, body=cloud.body))
         p_hat[cloud.kind == "dummy"] = 0.0
     else:
         p_hat = f32(rng.uniform(-1e4, 1e4, s.n))  # unused by the symmetric forms
@@ -357,12 +367,15 @@ def test_pressure_gradient(device, mode, alpha):
     a_out = sentinel_vec3(s.cap, device)
     ops.launch_pressure_gradient(s.model, s.grid, s.state.particle_count, mode, arcd, args["x"], args["v"], args["p"], args["p_min"], a_out)
     n0, n0_grad, _ = ref.lattice_sums(cfg.re_ratio, cfg.re_lap_ratio)
-    want, scale = ref.pressure_gradient(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, p, p_hat, mode=mode, alpha_rho_c_d=arcd, d0=D0,
+    want, scale = ref.pressure_gradient(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, p, p_hat, body=cloud.body, mode=mode, alpha_rho_c_d=arcd, d0=D0,
                                         re_ratio=cfg.re_ratio, n0=n0, n0_grad=n0_grad)
     moving = np.isin(cloud.kind, ref.MOVING)
-    assert np.all(np.linalg.norm(want[moving], axis=1) > 0) and np.all(want[~moving] == 0)
+    pushed = np.isin(cloud.kind, ("fluid", "rigid"))  # small particles are in no MPS sum
+    fluid = cloud.kind == "fluid"  # rigid particles feel water only (and here some have none near)
+    assert np.all(np.linalg.norm(want[fluid], axis=1) > 0) and np.all(want[~pushed] == 0)
+    assert np.count_nonzero(np.linalg.norm(want[cloud.kind == "rigid"], axis=1) > 0) >= 5
     if alpha > 0:  # q_ij changes the answer
-        base, _ = ref.pressure_gradient(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, p, p_hat, mode=mode, alpha_rho_c_d=0.0, d0=D0,
+        base, _ = ref.pressure_gradient(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, p, p_hat, body=cloud.body, mode=mode, alpha_rho_c_d=0.0, d0=D0,
                                         re_ratio=cfg.re_ratio, n0=n0, n0_grad=n0_grad)
         assert np.max(np.abs(base - want).max(1) / np.maximum(scale, 1e-30)) > 1e-2
     assert_close(a_out.numpy()[: s.n], want, scale, RTOL_SUM, f"pressure_gradient mode={mode} alpha={alpha}", cloud.kind)
@@ -380,9 +393,9 @@ def test_viscosity(device):
     a_out = sentinel_vec3(s.cap, device)
     ops.launch_viscosity(s.model, s.grid, s.state.particle_count, s.x, wp.array(vel, dtype=wp.vec3, device=device), a_out)
     lap_norm = ref.lattice_sums(cfg.re_ratio, cfg.re_lap_ratio)[2]
-    want, scale = ref.viscosity(cloud.x, cloud.v, cloud.d, cloud.kind, nu=cfg.nu, re_lap_ratio=cfg.re_lap_ratio, lap_norm=lap_norm)
-    moving = np.isin(cloud.kind, ref.MOVING)
-    assert np.all(np.linalg.norm(want[moving], axis=1) > 0)
+    want, scale = ref.viscosity(cloud.x, cloud.v, cloud.d, cloud.kind, body=cloud.body, nu=cfg.nu, re_lap_ratio=cfg.re_lap_ratio, lap_norm=lap_norm)
+    fluid = cloud.kind == "fluid"  # rigid particles feel water only (and here some have none near)
+    assert np.all(np.linalg.norm(want[fluid], axis=1) > 0)
     assert_close(a_out.numpy()[: s.n], want, scale, RTOL_SUM, "viscosity", cloud.kind)
     assert_untouched(a_out, s.n, "viscosity")
 
@@ -400,7 +413,7 @@ def test_collision(device):
     dtw = wp.array([dt], dtype=float, device=device)
     vel_w = wp.array(vel, dtype=wp.vec3, device=device)
     ops.launch_collision(s.model, s.grid, s.state.particle_count, alpha, e, dtw, s.x, vel_w, x_out, v_out)
-    xw, vw, sx, sv = ref.collision(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, alpha=alpha, restitution=e, dt=dt)
+    xw, vw, sx, sv = ref.collision(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, body=cloud.body, alpha=alpha, restitution=e, dt=dt)
     changed = np.abs(vw - cloud.v).max(1) > 0
     assert np.count_nonzero(changed) >= 10
     assert_close(v_out.numpy()[: s.n], vw, sv, RTOL_SUM, "collision v", cloud.kind)

@@ -123,7 +123,7 @@ class SolverConfig:
     speed_limit: typing.Optional[float] = None
     domain_margin: typing.Optional[float] = None
     contact_stiffness: float = 1.0
-    contact_damping: float = 0.5
+    contact_damping: float = 0.05
     friction_mu: float = 0.25
     friction_gamma: float = 0.2
     reorder_interval: int = 200

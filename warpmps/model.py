@@ -103,6 +103,7 @@ class Model:
             bm[: self.body_count] = body_mass
             bi[: self.body_count] = np.asarray(body_inv_inertia, np.float64).reshape(-1, 3, 3)
         self.body_mass = bm[: self.body_count].copy()
+        self.body_mass_array = wp.array(bm.astype(np.float32), dtype=float, device=self.device)
         self.body_inv_inertia = wp.array(bi, dtype=wp.mat33, device=self.device)
         self.small_particles = bool(np.any(np.isin(kind, [KIND_NAMES["small_rigid"], KIND_NAMES["small_wall"]])))
 

@@ -17,7 +17,8 @@ def _launch(kernel, dim, inputs, outputs, device):
 
 def launch_number_density(model, grid, count, x, n_out):
     _launch(number_density.number_density, model.capacity,
-            [grid.id, count, model.params, model.particle_kind, model.particle_diameter, model.particle_volume, x], [n_out], model.device)
+            [grid.id, count, model.params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x], [n_out],
+            model.device)
 
 
 def launch_pressure(model, count, n, p_out):
@@ -26,7 +27,7 @@ def launch_pressure(model, count, n, p_out):
 
 def launch_pressure_min(model, grid, count, x, p, p_min_out):
     _launch(pressure_min.pressure_min, model.capacity,
-            [grid.id, count, model.params, model.particle_kind, model.particle_diameter, x, p], [p_min_out], model.device)
+            [grid.id, count, model.params, model.particle_kind, model.particle_body, model.particle_diameter, x, p], [p_min_out], model.device)
 
 
 def launch_pressure_gradient(model, grid, count, mode, alpha_rho_c_d, x, v, p, p_min, a_out):
@@ -115,16 +116,22 @@ def launch_damping(model, count, t_damp, tau, time, dt, v):
     _launch(damping.damping, model.capacity, [count, float(t_damp), float(tau), time, dt, model.particle_kind], [v], model.device)
 
 
-def launch_contact(model, grid, count, contact_params, x, v, a_out):
+def launch_contact_count(model, grid, count, contact_params, x, body_contacts):
+    body_contacts.zero_()
+    _launch(contact.contact_count, model.capacity,
+            [grid.id, count, contact_params, model.particle_kind, model.particle_body, model.particle_diameter, x], [body_contacts], model.device)
+
+
+def launch_contact(model, grid, count, contact_params, body_contacts, x, v, a_out):
     _launch(contact.contact, model.capacity,
             [grid.id, count, contact_params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume,
-             model.particle_density, x, v], [a_out], model.device)
+             model.particle_density, model.body_mass_array, body_contacts, x, v], [a_out], model.device)
 
 
-def launch_friction(model, grid, count, contact_params, dt, x, v, a_out):
+def launch_friction(model, grid, count, contact_params, dt, body_contacts, x, v, a_out):
     _launch(friction.friction, model.capacity,
             [grid.id, count, contact_params, dt, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume,
-             model.particle_density, x, v], [a_out], model.device)
+             model.particle_density, model.body_mass_array, body_contacts, x, v], [a_out], model.device)
 
 
 def launch_rigid_sum(model, count, dt, body_q, body_v, body_w, v, a_contact, a_friction, body_mass, body_momentum, body_angular_momentum):

@@ -15,6 +15,7 @@ One step, in the order of the method (BRIEF sections 2-3):
     pressure_gradient a^p = -grad p / rho (eq. 2)
     corrector        u(t+dt) = u* + dt a^p,  x(t+dt) = x* + dt^2 a^p
     damping          initial-state velocity relaxation               (only if the scene asks)
+    contact_count    contact pairs per body                          (only with rigid bodies)
     contact          solid contact between bodies and walls          (only with rigid bodies)
     friction         eq. 9 friction at those contacts                (only with bodies and mu > 0)
     rigid_sum        per-body mass, momentum, angular momentum (eq. 10-13, atomic reductions)
@@ -183,9 +184,12 @@ class Solver:
         self.body_mass_sum = wp.zeros(nb, dtype=float, device=dev)
         self.body_momentum = wp.zeros(nb, dtype=wp.vec3, device=dev)
         self.body_angular_momentum = wp.zeros(nb, dtype=wp.vec3, device=dev)
-        st = [Stage("contact", lambda: ops.launch_contact(m, self.grid, c, cp, self.x_new, self.v_new, self.a_contact), [contact])]
+        self.body_contacts = wp.zeros(nb, dtype=wp.int32, device=dev)
+        st = [Stage("contact_count", lambda: ops.launch_contact_count(m, self.grid, c, cp, self.x_new, self.body_contacts), [contact]),
+              Stage("contact", lambda: ops.launch_contact(m, self.grid, c, cp, self.body_contacts, self.x_new, self.v_new, self.a_contact), [contact])]
         if cfg.friction_mu > 0.0:
-            st.append(Stage("friction", lambda: ops.launch_friction(m, self.grid, c, cp, s.dt, self.x_new, self.v_new, self.a_friction), [friction]))
+            st.append(Stage("friction", lambda: ops.launch_friction(m, self.grid, c, cp, s.dt, self.body_contacts, self.x_new, self.v_new,
+                                                                    self.a_friction), [friction]))
         st.append(Stage("rigid_sum", lambda: ops.launch_rigid_sum(m, c, s.dt, s.body_q, s.body_v, s.body_w, self.v_new, self.a_contact, self.a_friction,
                                                                   self.body_mass_sum, self.body_momentum, self.body_angular_momentum), [rigid]))
         st.append(Stage("rigid_update", lambda: ops.launch_rigid_update(m, s.dt, s.body_q, s.body_v, s.body_w, s.body_L, self.body_mass_sum, self.body_momentum,

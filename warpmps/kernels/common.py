@@ -92,13 +92,29 @@ def is_solid(kind: int):
 
 
 @wp.func
-def sees(kind_i: int, kind_j: int):
-    """Whether particle j enters the MPS sums (density, pressure, viscosity, collision) of particle i.
+def is_body_kind(kind: int):
+    return kind == RIGID or kind == SMALL_RIGID
 
-    Small particles (roots, bridge face) never enter an MPS sum and have none of their own: they
-    act only in solid contact (:mod:`.contact`, :mod:`.friction`), so they never act on water.
+
+@wp.func
+def sees(kind_i: int, kind_j: int, body_i: int, body_j: int):
+    """Whether particle j enters the MPS sums (density, p_hat, pressure, viscosity, collision) of i.
+
+    Small particles (roots, bridge face) never enter an MPS sum and have none of their own. A
+    rigid-body particle sees water and its own body only, and is seen only by water and its own
+    body: solids act on each other (body-body, body-wall) through solid contact and friction
+    (:mod:`.contact`, :mod:`.friction`), not through MPS pressure, so a log in air is not pushed
+    off a wall by the number density the wall gives it.
     """
-    return not (is_small(kind_i) or is_small(kind_j))
+    if is_small(kind_i) or is_small(kind_j):
+        return False
+    if body_i >= 0 and body_i == body_j:
+        return True
+    if is_body_kind(kind_i) and kind_j != FLUID:
+        return False
+    if is_body_kind(kind_j) and kind_i != FLUID:
+        return False
+    return True
 
 
 @wp.func
@@ -108,4 +124,4 @@ def interacts(kind_i: int, kind_j: int, body_i: int, body_j: int):
     shape matching would cancel anyway (and which, for unequal sizes, do not cancel exactly)."""
     if body_i >= 0 and body_i == body_j:
         return False
-    return sees(kind_i, kind_j)
+    return sees(kind_i, kind_j, body_i, body_j)

@@ -14,8 +14,11 @@ A = gamma pi d_ij^2 of eq. 9. The force on i is
     F_i = -max(0, p_c A - c_n u_n) e_ij,   e_ij = (x_j - x_i) / r,  u_n = (u_j - u_i) . e_ij,
 
 with the normal damping c_n = 2 zeta sqrt(k_n m_ij) (k_n = k rho0 c^2 A / d_ij the stiffness at
-first contact, m_ij = m_i m_j / (m_i + m_j), m_j = infinity for boundaries) and the total normal
-force never pulling. The force is antisymmetric in (i, j), so contact conserves momentum. This is
+first contact) and the total normal force never pulling. A contact moves a whole body, so its mass
+is the body's share, m_i = M_b / N_b (M_b the body's mass, N_b its number of contact pairs this
+step, counted by ``contact_count``); m_ij = m_i m_j / (m_i + m_j), m_ij = m_i against a boundary.
+Then the N_b contacts of a body resting on a wall damp its bounce at the fraction zeta of critical
+damping, whatever its size. The force is antisymmetric in (i, j), so contact conserves momentum. This is
 where the solid repulsion of the passively moving solid comes from in this explicit code: in air a
 log particle's number density is below beta n0, so its MPS pressure is zero (BRIEF section 6).
 The output is an acceleration a_i = sum_j F_ij / m_i, projected onto the bodies by
@@ -54,6 +57,12 @@ def in_contact(kind_i: int, kind_j: int, body_i: int, body_j: int):
 
 
 @wp.func
+def contact_mass(body: int, body_mass: wp.array(dtype=float), body_contacts: wp.array(dtype=wp.int32)):
+    """The share of its body's mass that one contact moves: M_b / max(N_b, 1) (kg)."""
+    return body_mass[body] / float(wp.max(body_contacts[body], 1))
+
+
+@wp.func
 def pair_mass(m_i: float, m_j: float, kind_j: int):
     """Reduced mass m_i m_j / (m_i + m_j); m_i for an immovable boundary particle j."""
     if is_body(kind_j):
@@ -61,10 +70,54 @@ def pair_mass(m_i: float, m_j: float, kind_j: int):
     return m_i
 
 
+@wp.kernel
+def contact_count(
+    grid: wp.uint64,
+    count: wp.array(dtype=wp.int32),
+    params: ContactParams,
+    particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
+    particle_diameter: wp.array(dtype=float),
+    particle_x: wp.array(dtype=wp.vec3),
+    body_contacts: wp.array(dtype=wp.int32),
+):
+    """N_b += the number of contact pairs (r < d_ij) of each body particle (atomic add)."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    ki = particle_kind[i]
+    if not is_body(ki):
+        return
+    bi = particle_body[i]
+    xi = particle_x[i]
+    di = particle_diameter[i]
+    c = int(0)
+    for j in wp.hash_grid_query(grid, xi, params.query_radius):
+        if j == i or j >= count[0]:
+            continue
+        if not in_contact(ki, particle_kind[j], bi, particle_body[j]):
+            continue
+        r = wp.length(particle_x[j] - xi)
+        if r < 0.5 * (di + particle_diameter[j]) and r > 0.0:
+            c += 1
+    if c > 0:
+        wp.atomic_add(body_contacts, bi, c)
+
+
 @wp.func
 def contact_pressure(params: ContactParams, r: float, d_ij: float):
     """p_c = k rho0 c^2 (d_ij / r - 1) for 0 < r < d_ij (Pa)."""
     return params.pressure_scale * weight(r, d_ij)
+
+
+@wp.func
+def normal_force(params: ContactParams, r: float, d_ij: float, m_ij: float, u_n: float):
+    """|F_n| = max(0, p_c A - c_n u_n) (N): contact pressure on the area A = gamma pi d_ij^2 plus
+    normal damping c_n = 2 zeta sqrt(k_n m_ij), k_n = p_scale A / d_ij; never pulling."""
+    area = params.area_factor * d_ij * d_ij
+    kn = params.pressure_scale * area / d_ij
+    cn = 2.0 * params.damping_ratio * wp.sqrt(kn * m_ij)
+    return wp.max(contact_pressure(params, r, d_ij) * area - cn * u_n, 0.0)
 
 
 @wp.kernel
@@ -77,6 +130,8 @@ def contact(
     particle_diameter: wp.array(dtype=float),
     particle_volume: wp.array(dtype=float),
     particle_density: wp.array(dtype=float),
+    body_mass: wp.array(dtype=float),
+    body_contacts: wp.array(dtype=wp.int32),
     particle_x: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
     particle_a: wp.array(dtype=wp.vec3),
@@ -93,6 +148,7 @@ def contact(
     vi = particle_v[i]
     di = particle_diameter[i]
     mi = particle_density[i] * particle_volume[i]
+    si = contact_mass(bi, body_mass, body_contacts)
     f = wp.vec3(0.0)
     for j in wp.hash_grid_query(grid, xi, params.query_radius):
         if j == i or j >= count[0]:
@@ -106,11 +162,8 @@ def contact(
         if r >= dij or r <= 0.0:
             continue
         e = rij / r
-        area = params.area_factor * dij * dij
-        mij = pair_mass(mi, particle_density[j] * particle_volume[j], kj)
-        kn = params.pressure_scale * area / dij
-        cn = 2.0 * params.damping_ratio * wp.sqrt(kn * mij)
-        un = wp.dot(particle_v[j] - vi, e)
-        fn = wp.max(contact_pressure(params, r, dij) * area - cn * un, 0.0)
-        f -= fn * e
+        mij = si
+        if is_body(kj):
+            mij = pair_mass(si, contact_mass(particle_body[j], body_mass, body_contacts), kj)
+        f -= normal_force(params, r, dij, mij, wp.dot(particle_v[j] - vi, e)) * e
     particle_a[i] = f / mi

@@ -18,6 +18,7 @@ def number_density(
     count: wp.array(dtype=wp.int32),
     params: MPSParams,
     particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
     particle_diameter: wp.array(dtype=float),
     particle_volume: wp.array(dtype=float),
     particle_x: wp.array(dtype=wp.vec3),
@@ -27,6 +28,7 @@ def number_density(
     if i >= count[0]:
         return
     ki = particle_kind[i]
+    bi = particle_body[i]
     if ki == DUMMY:
         particle_n[i] = 0.0
         return
@@ -37,7 +39,7 @@ def number_density(
     for j in wp.hash_grid_query(grid, xi, params.query_radius):
         if j == i or j >= count[0]:
             continue
-        if not sees(ki, particle_kind[j]):
+        if not sees(ki, particle_kind[j], bi, particle_body[j]):
             continue
         r = wp.length(particle_x[j] - xi)
         rej = params.re_ratio * particle_diameter[j]

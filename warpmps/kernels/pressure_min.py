@@ -16,6 +16,7 @@ def pressure_min(
     count: wp.array(dtype=wp.int32),
     params: MPSParams,
     particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
     particle_diameter: wp.array(dtype=float),
     particle_x: wp.array(dtype=wp.vec3),
     particle_p: wp.array(dtype=float),
@@ -25,6 +26,7 @@ def pressure_min(
     if i >= count[0]:
         return
     ki = particle_kind[i]
+    bi = particle_body[i]
     pm = particle_p[i]
     if ki != DUMMY:
         xi = particle_x[i]
@@ -33,7 +35,7 @@ def pressure_min(
             if j == i or j >= count[0]:
                 continue
             kj = particle_kind[j]
-            if kj == DUMMY or not sees(ki, kj):
+            if kj == DUMMY or not sees(ki, kj, bi, particle_body[j]):
                 continue
             if wp.length(particle_x[j] - xi) < rei:
                 pm = wp.min(pm, particle_p[j])
