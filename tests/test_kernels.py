@@ -124,7 +124,7 @@ def setup(cloud, device, config, spare=24, seed=1):
     for i in range(cloud.n):
         b.add_particles(cloud.x[i], str(cloud.kind[i]), diameter=cloud.d[i], density=cloud.rho[i], velocity=cloud.v[i],
                        body=int(cloud.body[i]))
-    model, state = b.finalize(config, C, device, capacity=cloud.n + spare)
+    model, state = b.finalize(config, C, device, capacity=cloud.n + spare, require_bodies=False)  # MPS kernels only
     n, cap = cloud.n, model.capacity
     assert cap == n + spare and int(state.particle_count.numpy()[0]) == n
     # the inputs the kernels see are exactly the cloud's (float32) values

@@ -118,6 +118,37 @@ class SceneBuilder:
         self.add_particles(pos[wall], "wall")
         self.add_particles(pos[dummy], "dummy")
 
+    def remove_fluid_near(self, points, distance):
+        """Delete water particles closer than ``distance`` (m) to any of ``points`` [M, 3] (m), e.g.
+        the water a body placed in a block displaces. Returns the number removed."""
+        pts = np.asarray(points, np.float64).reshape(-1, 3)
+        cell = float(distance)
+        keys = {}
+        for k, key in enumerate(map(tuple, np.floor(pts / cell).astype(np.int64))):
+            keys.setdefault(key, []).append(k)
+        removed = 0
+        fluid = KIND_NAMES["fluid"]
+        for c in range(len(self._x)):
+            if not np.any(self._kind[c] == fluid):
+                continue
+            x = self._x[c]
+            near = np.zeros(len(x), bool)
+            base = np.floor(x / cell).astype(np.int64)
+            for i in range(len(x)):
+                if self._kind[c][i] != fluid:
+                    continue
+                b = base[i]
+                cand = [k for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
+                        for k in keys.get((b[0] + dx, b[1] + dy, b[2] + dz), ())]
+                if cand and np.min(np.linalg.norm(pts[cand] - x[i], axis=1)) < distance:
+                    near[i] = True
+            if np.any(near):
+                keep = ~near
+                for arr in (self._x, self._v, self._kind, self._d, self._rho, self._body, self._rest):
+                    arr[c] = arr[c][keep]
+                removed += int(near.sum())
+        return removed
+
     def bounds(self):
         x = np.concatenate(self._x)
         return x.min(axis=0), x.max(axis=0)
@@ -148,9 +179,21 @@ class SceneBuilder:
                     j = int(cand[np.argmax(bad)])
                     raise ValueError(f"initial particles {i} and {j} overlap: distance {r[np.argmax(bad)]:.3g} m < {lim[np.argmax(bad)]:.3g} m")
 
-    def finalize(self, solver, sound_speed, device, capacity=None, domain_margin=None):
-        """Build the Model and the initial State on ``device``."""
+    def finalize(self, solver, sound_speed, device, capacity=None, domain_margin=None, require_bodies=True):
+        """Build the Model and the initial State on ``device``.
+
+        Every ``rigid`` / ``small_rigid`` particle must belong to a body added with add_body
+        (``require_bodies=False`` skips that check, for kernel tests that never run a body stage).
+        """
         x = np.concatenate(self._x)
+        if require_bodies:
+            kind = np.concatenate(self._kind)
+            body = np.concatenate(self._body)
+            loose = np.isin(kind, [KIND_NAMES["rigid"], KIND_NAMES["small_rigid"]]) & ((body < 0) | (body >= len(self.bodies)))
+            if np.any(loose):
+                i = int(np.argmax(loose))
+                raise ValueError(f"particle {i} is of a rigid-body kind but belongs to no body (body = {int(body[i])}; "
+                                 f"allowed 0..{len(self.bodies) - 1}): add rigid particles with add_body")
         lo, hi = x.min(axis=0), x.max(axis=0)
         margin = domain_margin if domain_margin is not None else 0.25 * float(np.max(hi - lo))
         model = Model(

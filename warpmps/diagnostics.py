@@ -161,3 +161,47 @@ class FluidMotion:
                 return parent._cache[1]
 
         return [_Energy(), _Speed()]
+
+
+class SubmergedFraction(Diagnostic):
+    """Volume of a body below the free surface over its volume (dimensionless).
+
+    The free-surface level z_s is found by the volume method over the whole tank: the water's
+    volume plus the body's volume below z_s fill the tank's horizontal section A up to z_s,
+    A z_s = V_water + V_body(z_s), solved by bisection (V_water = sum of the water particles'
+    d^3, constant). Each body particle is a cube of side d_i with horizontal faces (its volume
+    d_i^3 of eq. 8), so its part below z_s is clip((z_s - (z_i - d_i / 2)) / d_i, 0, 1), and
+    V_body(z_s) = sum_i d_i^3 part_i. z is measured along z from the tank's bed ``bed_z`` (gravity
+    along -z). The fraction is V_body(z_s) / sum_i d_i^3. Read on the host at output times.
+    """
+
+    name = "submerged_fraction"
+    units = "1"
+
+    def __init__(self, body, tank_area, bed_z=0.0):
+        self.body = int(body)
+        self.area = float(tank_area)
+        self.bed_z = float(bed_z)
+        self.attrs = {"body": self.body, "tank_area": self.area,
+                      "method": "A z_s = V_water + V_body(z_s) over the whole tank; body particles as cubes of side d"}
+
+    def sample(self, sim):
+        n = sim.particle_count
+        kind = sim.model.particle_kind.numpy()[:n]
+        vol = sim.model.particle_volume.numpy()[:n].astype(np.float64)
+        v_water = float(vol[kind == 0].sum())
+        sel = sim.model.particle_body.numpy()[:n] == self.body
+        z = sim.state.particle_x.numpy()[:n][sel, 2].astype(np.float64) - self.bed_z
+        d = sim.model.particle_diameter.numpy()[:n][sel].astype(np.float64)
+
+        def below(level):
+            return float(np.sum(d**3 * np.clip((level - (z - 0.5 * d)) / d, 0.0, 1.0)))
+
+        lo, hi = 0.0, (v_water + np.sum(d**3)) / self.area + 1e-9
+        for _ in range(60):  # A z - V_water - V_body(z) increases with z
+            mid = 0.5 * (lo + hi)
+            if self.area * mid - v_water - below(mid) < 0.0:
+                lo = mid
+            else:
+                hi = mid
+        return below(0.5 * (lo + hi)) / float(np.sum(d**3))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .kernels import collision, contact, damping, friction, rigid, gauges, guard, integration, neighbors, number_density, pressure, pressure_gradient, pressure_min, probes, reorder, timestep, viscosity
+from .kernels import body_pressure, collision, contact, damping, friction, rigid, gauges, guard, integration, neighbors, number_density, pressure, pressure_gradient, pressure_min, probes, reorder, timestep, viscosity
 
 
 def _launch(kernel, dim, inputs, outputs, device):
@@ -122,16 +122,27 @@ def launch_contact_count(model, grid, count, contact_params, x, body_contacts):
             [grid.id, count, contact_params, model.particle_kind, model.particle_body, model.particle_diameter, x], [body_contacts], model.device)
 
 
-def launch_contact(model, grid, count, contact_params, body_contacts, x, v, a_out):
+def body_arrays(model, body_q, body_contacts):
+    """The BodyArrays struct the contact kernels take."""
+    b = contact.BodyArrays()
+    b.particle_rest = model.particle_rest
+    b.body_q = body_q
+    b.body_mass = model.body_mass_array
+    b.body_inv_inertia = model.body_inv_inertia
+    b.body_contacts = body_contacts
+    return b
+
+
+def launch_contact(model, grid, count, contact_params, bodies, x, v, a_out):
     _launch(contact.contact, model.capacity,
             [grid.id, count, contact_params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume,
-             model.particle_density, model.body_mass_array, body_contacts, x, v], [a_out], model.device)
+             model.particle_density, bodies, x, v], [a_out], model.device)
 
 
-def launch_friction(model, grid, count, contact_params, dt, body_contacts, x, v, a_out):
+def launch_friction(model, grid, count, contact_params, dt, bodies, x, v, a_out):
     _launch(friction.friction, model.capacity,
             [grid.id, count, contact_params, dt, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume,
-             model.particle_density, model.body_mass_array, body_contacts, x, v], [a_out], model.device)
+             model.particle_density, bodies, x, v], [a_out], model.device)
 
 
 def launch_rigid_sum(model, count, dt, body_q, body_v, body_w, v, a_contact, a_friction, body_mass, body_momentum, body_angular_momentum):
@@ -158,3 +169,9 @@ def launch_rigid_scatter(model, count, body_q_new, body_v_new, body_w_new, x_new
 def launch_body_commit(model, guard_key, body_q_new, body_v_new, body_w_new, body_L_new, body_q, body_v, body_w, body_L):
     _launch(rigid.body_commit, model.body_count, [guard_key, body_q_new, body_v_new, body_w_new, body_L_new], [body_q, body_v, body_w, body_L],
             model.device)
+
+
+def launch_body_pressure(model, grid, count, x, p):
+    """p is read (water particles) and written (body particles): see kernels/body_pressure.py."""
+    _launch(body_pressure.body_pressure, model.capacity, [grid.id, count, model.params, model.particle_kind, model.particle_diameter, x],
+            [p], model.device)

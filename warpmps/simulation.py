@@ -60,6 +60,8 @@ class Simulation:
         for d in self.diagnostics:
             self.series[d.name] = []
             self.series_meta[d.name] = {"units": d.units, "attrs": d.attrs}
+        self.body_names = list(setup.body_names) if setup.body_names else [f"body_{k}" for k in range(self.model.body_count)]
+        self.bodies = {"position": [], "orientation": [], "velocity": [], "angular_velocity": []}
         self.wall_time = 0.0
         self.stopped = None  # the GuardTrip that stopped the run, if any
         self._sample()
@@ -130,10 +132,25 @@ class Simulation:
         finally:
             self.wall_time += _time.perf_counter() - t0
 
+    def body_state(self):
+        """Per-body centre of mass (m) [K, 3], orientation (x, y, z, w) [K, 4], velocity (m/s) and
+        angular velocity (rad/s) [K, 3], as numpy arrays."""
+        k = self.model.body_count
+        q = self.state.body_q.numpy()[:k].astype(np.float64)
+        return {"position": q[:, :3], "orientation": q[:, 3:], "velocity": self.state.body_v.numpy()[:k].astype(np.float64),
+                "angular_velocity": self.state.body_w.numpy()[:k].astype(np.float64)}
+
     def _sample(self):
         self.series["time"].append(self.time)
         for d in self.diagnostics:
             self.series[d.name].append(np.asarray(d.sample(self), dtype=np.float64))
+        if self.model.body_count:
+            for key, val in self.body_state().items():
+                self.bodies[key].append(val)
+
+    def bodies_array(self, name):
+        """/bodies/<name> as a numpy array [T, K, 3 or 4]."""
+        return np.asarray(self.bodies[name])
 
     def run(self, duration: float | None = None, progress: bool = False, raise_on_trip: bool = True):
         """Run for ``duration`` simulated seconds (default: the case's), sampling diagnostics every

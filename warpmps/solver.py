@@ -11,6 +11,7 @@ One step, in the order of the method (BRIEF sections 2-3):
     grid_star        hash grid on x*
     number_density   n*(x*) (eq. 8)
     pressure         p = EOS(n*)
+    body_pressure    body particles take the water's extrapolated pressure (only with bodies and water)
     pressure_min     p_hat (only for the "standard" gradient)
     pressure_gradient a^p = -grad p / rho (eq. 2)
     corrector        u(t+dt) = u* + dt a^p,  x(t+dt) = x* + dt^2 a^p
@@ -39,7 +40,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .kernels import collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, number_density, pressure, pressure_gradient, pressure_min, probes, timestep, viscosity
+from .kernels import body_pressure, collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, number_density, pressure, pressure_gradient, pressure_min, probes, timestep, viscosity
 from .kernels.timestep import TimestepParams
 
 CAUSES = {0: "non-finite value", 1: "particle left the domain", 2: "speed above the limit"}
@@ -145,6 +146,8 @@ class Solver:
         st.append(Stage("grid_star", lambda: self.grid.build(self.x_star, self.cell_size)))
         st.append(Stage("number_density", lambda: ops.launch_number_density(m, self.grid, c, self.x_star, self.n_new), [number_density]))
         st.append(Stage("pressure", lambda: ops.launch_pressure(m, c, self.n_new, self.p_new), [pressure]))
+        if m.body_count and "fluid" in m.kinds_present:
+            st.append(Stage("body_pressure", lambda: ops.launch_body_pressure(m, self.grid, c, self.x_star, self.p_new), [body_pressure]))
         mode = {"standard": 0, "symmetric": 1, "conservative": 2}[cfg.pressure_gradient]
         if mode == 0:
             self.p_min = wp.zeros(m.capacity, dtype=float, device=m.device)
@@ -185,10 +188,11 @@ class Solver:
         self.body_momentum = wp.zeros(nb, dtype=wp.vec3, device=dev)
         self.body_angular_momentum = wp.zeros(nb, dtype=wp.vec3, device=dev)
         self.body_contacts = wp.zeros(nb, dtype=wp.int32, device=dev)
+        self.body_arrays = ops.body_arrays(m, s.body_q, self.body_contacts)
         st = [Stage("contact_count", lambda: ops.launch_contact_count(m, self.grid, c, cp, self.x_new, self.body_contacts), [contact]),
-              Stage("contact", lambda: ops.launch_contact(m, self.grid, c, cp, self.body_contacts, self.x_new, self.v_new, self.a_contact), [contact])]
+              Stage("contact", lambda: ops.launch_contact(m, self.grid, c, cp, self.body_arrays, self.x_new, self.v_new, self.a_contact), [contact])]
         if cfg.friction_mu > 0.0:
-            st.append(Stage("friction", lambda: ops.launch_friction(m, self.grid, c, cp, s.dt, self.body_contacts, self.x_new, self.v_new,
+            st.append(Stage("friction", lambda: ops.launch_friction(m, self.grid, c, cp, s.dt, self.body_arrays, self.x_new, self.v_new,
                                                                     self.a_friction), [friction]))
         st.append(Stage("rigid_sum", lambda: ops.launch_rigid_sum(m, c, s.dt, s.body_q, s.body_v, s.body_w, self.v_new, self.a_contact, self.a_friction,
                                                                   self.body_mass_sum, self.body_momentum, self.body_angular_momentum), [rigid]))

@@ -52,6 +52,18 @@ def write_run(sim, path):
                 ds.attrs["units"] = meta["units"]
                 for k, v in meta["attrs"].items():
                     ds.attrs[k] = v
+            if sim.model.body_count:
+                bg = f.create_group("bodies")
+                bg.attrs["names"] = json.dumps(sim.body_names)
+                bg.attrs["mass_kg"] = sim.model.body_mass
+                units = {"position": "m", "orientation": "1 (unit quaternion x, y, z, w)", "velocity": "m/s", "angular_velocity": "rad/s"}
+                for name, values in sim.bodies.items():
+                    data = np.asarray(values, dtype=np.float64)
+                    if not np.all(np.isfinite(data)):
+                        raise ValueError(f"bodies/{name} holds a non-finite value; refusing to write it")
+                    ds = bg.create_dataset(name, data=data)
+                    ds.attrs["units"] = units[name]
+                    ds.attrs["shape"] = "[T, K, 4]" if name == "orientation" else "[T, K, 3]"
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -14,11 +14,16 @@ A = gamma pi d_ij^2 of eq. 9. The force on i is
     F_i = -max(0, p_c A - c_n u_n) e_ij,   e_ij = (x_j - x_i) / r,  u_n = (u_j - u_i) . e_ij,
 
 with the normal damping c_n = 2 zeta sqrt(k_n m_ij) (k_n = k rho0 c^2 A / d_ij the stiffness at
-first contact) and the total normal force never pulling. A contact moves a whole body, so its mass
-is the body's share, m_i = M_b / N_b (M_b the body's mass, N_b its number of contact pairs this
-step, counted by ``contact_count``); m_ij = m_i m_j / (m_i + m_j), m_ij = m_i against a boundary.
-Then the N_b contacts of a body resting on a wall damp its bounce at the fraction zeta of critical
-damping, whatever its size. The force is antisymmetric in (i, j), so contact conserves momentum. This is
+first contact) and the total normal force never pulling. A contact moves a whole body, so the mass
+of particle i in a contact along the unit direction t is its body's effective mass at that point,
+shared among the body's N_b contact pairs of this step (counted by ``contact_count``):
+
+    m_i(t) = 1 / (N_b (1 / M_b + (r_i x t) . I_b^+ (r_i x t))),
+
+with M_b the body's mass, r_i = R_b s_i the particle's offset from the centre of mass and I_b^+
+the world-frame pseudo-inverse inertia; m_ij = m_i m_j / (m_i + m_j), and m_ij = m_i against a
+boundary. Then the N_b contacts of a body resting on a wall damp its bounce at about the fraction
+zeta of critical damping, whatever its size. The force is antisymmetric in (i, j), so contact conserves momentum. This is
 where the solid repulsion of the passively moving solid comes from in this explicit code: in air a
 log particle's number density is below beta n0, so its MPS pressure is zero (BRIEF section 6).
 The output is an acceleration a_i = sum_j F_ij / m_i, projected onto the bodies by
@@ -56,18 +61,38 @@ def in_contact(kind_i: int, kind_j: int, body_i: int, body_j: int):
     return True
 
 
-@wp.func
-def contact_mass(body: int, body_mass: wp.array(dtype=float), body_contacts: wp.array(dtype=wp.int32)):
-    """The share of its body's mass that one contact moves: M_b / max(N_b, 1) (kg)."""
-    return body_mass[body] / float(wp.max(body_contacts[body], 1))
+@wp.struct
+class BodyArrays:
+    """What a contact needs to know of the bodies (see :class:`warpmps.model.Model`, State)."""
+
+    particle_rest: wp.array(dtype=wp.vec3)  # body-frame offsets from the centre of mass (m)
+    body_q: wp.array(dtype=wp.transform)  # poses at t
+    body_mass: wp.array(dtype=float)  # kg
+    body_inv_inertia: wp.array(dtype=wp.mat33)  # body-frame pseudo-inverse inertia (1/(kg m^2))
+    body_contacts: wp.array(dtype=wp.int32)  # N_b, contact pairs this step
 
 
 @wp.func
-def pair_mass(m_i: float, m_j: float, kind_j: int):
-    """Reduced mass m_i m_j / (m_i + m_j); m_i for an immovable boundary particle j."""
+def contact_mass(bodies: BodyArrays, i: int, body: int, t: wp.vec3):
+    """m_i(t) = 1 / (N_b (1/M_b + (r_i x t) . I^+ (r_i x t))) (kg): the share of its body's
+    effective mass, along the unit direction t, that one contact of particle i moves."""
+    q = wp.transform_get_rotation(bodies.body_q[body])
+    r = wp.quat_rotate(q, bodies.particle_rest[i])
+    c = wp.cross(r, t)
+    rot = wp.quat_to_matrix(q)
+    inv_w = rot * bodies.body_inv_inertia[body] * wp.transpose(rot)
+    inv_m = 1.0 / bodies.body_mass[body] + wp.dot(c, inv_w * c)
+    return 1.0 / (inv_m * float(wp.max(bodies.body_contacts[body], 1)))
+
+
+@wp.func
+def pair_contact_mass(bodies: BodyArrays, i: int, body_i: int, j: int, kind_j: int, body_j: int, t: wp.vec3):
+    """m_ij along t: m_i m_j / (m_i + m_j) between bodies, m_i against a boundary particle."""
+    mi = contact_mass(bodies, i, body_i, t)
     if is_body(kind_j):
-        return m_i * m_j / (m_i + m_j)
-    return m_i
+        mj = contact_mass(bodies, j, body_j, t)
+        return mi * mj / (mi + mj)
+    return mi
 
 
 @wp.kernel
@@ -130,8 +155,7 @@ def contact(
     particle_diameter: wp.array(dtype=float),
     particle_volume: wp.array(dtype=float),
     particle_density: wp.array(dtype=float),
-    body_mass: wp.array(dtype=float),
-    body_contacts: wp.array(dtype=wp.int32),
+    bodies: BodyArrays,
     particle_x: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
     particle_a: wp.array(dtype=wp.vec3),
@@ -148,7 +172,6 @@ def contact(
     vi = particle_v[i]
     di = particle_diameter[i]
     mi = particle_density[i] * particle_volume[i]
-    si = contact_mass(bi, body_mass, body_contacts)
     f = wp.vec3(0.0)
     for j in wp.hash_grid_query(grid, xi, params.query_radius):
         if j == i or j >= count[0]:
@@ -162,8 +185,6 @@ def contact(
         if r >= dij or r <= 0.0:
             continue
         e = rij / r
-        mij = si
-        if is_body(kj):
-            mij = pair_mass(si, contact_mass(particle_body[j], body_mass, body_contacts), kj)
+        mij = pair_contact_mass(bodies, i, bi, j, kj, particle_body[j], e)
         f -= normal_force(params, r, dij, mij, wp.dot(particle_v[j] - vi, e)) * e
     particle_a[i] = f / mi

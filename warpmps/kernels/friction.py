@@ -7,17 +7,18 @@ the friction force on i opposes the slip,
 
     F_i = min(mu N, m_ij |xi| / dt) xi / |xi|,   xi = (u_j - u_i) - ((u_j - u_i) . e_ij) e_ij,
 
-with m_ij the pair's reduced contact mass (:mod:`.contact`: each contact moves its share
-M_b / N_b of its body's mass). The cap m_ij |xi| / dt is the impulse that stops the pair's slip in
-one step, and the N_b contacts of a body together stop at most its whole mass, so friction never
-reverses the slip within a step. With
+with m_ij the pair's reduced contact mass along the slip direction (:mod:`.contact`: each of a
+body's N_b contacts moves its share of the body's effective mass at that point, rotation
+included). The cap m_ij |xi| / dt is the impulse that stops the pair's slip in one step, and the
+N_b contacts of a body together at most stop it, so friction never reverses the slip within a
+step. With
 the default mu = 0.25 and gamma = 0.2, mu gamma pi = 0.157 as in the paper. Antisymmetric in
 (i, j). Output: the acceleration sum_j F_ij / m_i.
 """
 
 import warp as wp
 
-from .contact import ContactParams, contact_mass, in_contact, is_body, normal_force, pair_mass
+from .contact import BodyArrays, ContactParams, in_contact, is_body, normal_force, pair_contact_mass
 
 
 @wp.kernel
@@ -31,8 +32,7 @@ def friction(
     particle_diameter: wp.array(dtype=float),
     particle_volume: wp.array(dtype=float),
     particle_density: wp.array(dtype=float),
-    body_mass: wp.array(dtype=float),
-    body_contacts: wp.array(dtype=wp.int32),
+    bodies: BodyArrays,
     particle_x: wp.array(dtype=wp.vec3),
     particle_v: wp.array(dtype=wp.vec3),
     particle_a: wp.array(dtype=wp.vec3),
@@ -50,7 +50,6 @@ def friction(
     vi = particle_v[i]
     di = particle_diameter[i]
     mi = particle_density[i] * particle_volume[i]
-    si = contact_mass(bi, body_mass, body_contacts)
     f = wp.vec3(0.0)
     for j in wp.hash_grid_query(grid, xi, params.query_radius):
         if j == i or j >= count[0]:
@@ -69,10 +68,8 @@ def friction(
         slip = wp.length(xi_t)
         if slip <= 0.0:
             continue
-        mij = si
-        if is_body(kj):
-            mij = pair_mass(si, contact_mass(particle_body[j], body_mass, body_contacts), kj)
-        normal = normal_force(params, r, dij, mij, wp.dot(u, e))
+        normal = normal_force(params, r, dij, pair_contact_mass(bodies, i, bi, j, kj, particle_body[j], e), wp.dot(u, e))
+        mij = pair_contact_mass(bodies, i, bi, j, kj, particle_body[j], xi_t / slip)
         ft = wp.min(params.mu * normal, mij * slip / h)
         f += (ft / slip) * xi_t
     particle_a[i] = f / mi

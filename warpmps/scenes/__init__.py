@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ..config import Case, ConfigError, RunConfig, SolverConfig, field_types, parse_value
-from . import dam_break, hydrostatic
+from . import dam_break, floating_log, friction_slide, hydrostatic, log_drop
 
 
 @dataclass
@@ -22,6 +22,7 @@ class Setup:
     state: object
     diagnostics: list = field(default_factory=list)
     attrs: dict = field(default_factory=dict)
+    body_names: list = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,7 @@ class CaseSpec:
     run_defaults: dict
     reference_speed: callable
     build: callable
+    scene_solver_defaults: callable = None
 
 
 CASES = {
@@ -42,6 +44,13 @@ CASES = {
                           dam_break.RUN_DEFAULTS, dam_break.reference_speed, dam_break.build),
     "dam_break_3d": CaseSpec("dam_break_3d", dam_break.DESCRIPTION_3D, dam_break.Params3D, dam_break.SOLVER_DEFAULTS,
                              dam_break.RUN_DEFAULTS, dam_break.reference_speed, dam_break.build),
+    "floating_log": CaseSpec("floating_log", floating_log.DESCRIPTION, floating_log.Params, floating_log.SOLVER_DEFAULTS,
+                             floating_log.RUN_DEFAULTS, floating_log.reference_speed, floating_log.build),
+    "log_drop": CaseSpec("log_drop", log_drop.DESCRIPTION, log_drop.Params, log_drop.SOLVER_DEFAULTS,
+                         log_drop.RUN_DEFAULTS, log_drop.reference_speed, log_drop.build),
+    "friction_slide": CaseSpec("friction_slide", friction_slide.DESCRIPTION, friction_slide.Params, friction_slide.SOLVER_DEFAULTS,
+                               friction_slide.RUN_DEFAULTS, friction_slide.reference_speed, friction_slide.build,
+                               friction_slide.solver_defaults_for),
 }
 
 DEFAULT_CASE = "dam_break"
@@ -82,6 +91,9 @@ def make_case(name: str, overrides: dict | None = None, strings: bool = False, *
             allowed = sorted(set().union(*[set(t) for t in keys.values()]))
             raise ConfigError(f"unknown parameter {key!r} for case {name!r}: allowed keys are {', '.join(allowed)}")
     scene = spec.params(**groups["scene"])
+    if spec.scene_solver_defaults is not None:  # solver settings that follow the scene (unless given)
+        for key, val in spec.scene_solver_defaults(scene).items():
+            groups["solver"].setdefault(key, val)
     solver = SolverConfig(**groups["solver"])
     if solver.sound_speed is None:
         solver = dataclasses.replace(solver, sound_speed=10.0 * spec.reference_speed(scene, solver))

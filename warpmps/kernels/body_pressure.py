@@ -1,0 +1,51 @@
+"""Pressure of rigid-body particles from the surrounding water (hydrostatic extrapolation).
+
+A body's particles form a rigid lattice, so the equation of state cannot give them the water's
+load: an inner particle, surrounded by its own body, always has n = n0 and p = 0, and water
+particles facing it would see a false free surface. Instead, a body particle i takes the pressure
+the water around it extrapolates to its position (as for solid boundaries in Adami, Hu & Adams
+2012), with the MPS weight w of eq. 7:
+
+    p_i = max(0, sum_j w(r_ij, r_ei) [p_j + rho0 g . (x_i - x_j)] / sum_j w(r_ij, r_ei)),
+
+over the water particles j within r_ei; p_i = 0 with no water in range (a body in air). This p_i
+then enters eq. 2 for the body particle and its water neighbours, so the water pushes the body with
+its own hydrostatic pressure and the buoyancy is the weight of the displaced water.
+Only body particles are written; they read only water particles, which this kernel leaves alone,
+so the pressure array is both read and written.
+"""
+
+import warp as wp
+
+from .common import FLUID, RIGID, MPSParams, weight
+
+
+@wp.kernel
+def body_pressure(
+    grid: wp.uint64,
+    count: wp.array(dtype=wp.int32),
+    params: MPSParams,
+    particle_kind: wp.array(dtype=wp.int32),
+    particle_diameter: wp.array(dtype=float),
+    particle_x: wp.array(dtype=wp.vec3),
+    particle_p: wp.array(dtype=float),
+):
+    i = wp.tid()
+    if i >= count[0] or particle_kind[i] != RIGID:
+        return
+    xi = particle_x[i]
+    rei = params.re_ratio * particle_diameter[i]
+    s = float(0.0)
+    sw = float(0.0)
+    for j in wp.hash_grid_query(grid, xi, params.query_radius):
+        if j >= count[0] or particle_kind[j] != FLUID:
+            continue
+        r = wp.length(particle_x[j] - xi)
+        w = weight(r, rei)
+        if w > 0.0:
+            s += w * (particle_p[j] + params.rho0 * wp.dot(params.gravity, xi - particle_x[j]))
+            sw += w
+    p = float(0.0)
+    if sw > 0.0:
+        p = wp.max(s / sw, 0.0)
+    particle_p[i] = p

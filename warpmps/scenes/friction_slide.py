@@ -1,0 +1,94 @@
+"""``friction_slide``: a box on a wall inclined at ``angle`` (Coulomb friction, eq. 9).
+
+A flat wall (one wall layer backed by two dummy layers) with a rigid box of particles resting on
+it, in air. The incline is modelled by tilting gravity by ``angle`` about y: g = |g| (sin a, 0,
+-cos a), the same physics in the wall's frame, so that the wall is an exact lattice plane. The box
+is turned by ``yaw`` about the wall normal so that its bottom particles do not all sit in the
+wall lattice's pockets at once (a box aligned with the lattice locks into it like gear teeth).
+Exact answer: with tan(angle) > mu the box slides with acceleration g (sin a - mu cos a) along
+x; with tan(angle) < mu it stays (the contact's particle-scale roughness adds resistance; see
+docs/validation.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..bodies import box_shape, quat_from_axis_angle
+from ..builder import SceneBuilder
+from ..config import check_range
+
+DESCRIPTION = "a box on a wall inclined at an angle; sliding acceleration vs g (sin - mu cos)"
+
+
+@dataclass(frozen=True)
+class Params:
+    """Angle (degrees), box size (m), yaw (degrees), wall length and width (m), specific gravity."""
+
+    d0: float = 0.1
+    angle: float = 30.0
+    box: tuple = (0.6, 0.6, 0.3)
+    yaw: float = 30.0
+    length: float = 4.0
+    width: float = 1.6
+    specific_gravity: float = 0.7
+
+    def __post_init__(self):
+        check_range("d0", self.d0, 0.0, None, lo_open=True)
+        check_range("angle", self.angle, 0.0, 80.0)
+        object.__setattr__(self, "box", tuple(float(v) for v in self.box))
+        if len(self.box) != 3:
+            raise ValueError(f"box = {self.box!r} must be three lengths (m)")
+        for v in self.box:
+            check_range("box", v, self.d0, None)
+        check_range("yaw", self.yaw, -180.0, 180.0)
+        check_range("length", self.length, 2 * max(self.box), None)
+        check_range("width", self.width, 1.5 * max(self.box), None)
+        check_range("specific_gravity", self.specific_gravity, 0.0, None, lo_open=True)
+
+
+SOLVER_DEFAULTS = {"nu": 0.0}
+"""In air: no water, no viscosity."""
+RUN_DEFAULTS = {"duration": 1.0, "output_interval": 0.02}
+
+
+def gravity_for(angle_deg, g=9.81):
+    a = math.radians(angle_deg)
+    return (g * math.sin(a), 0.0, -g * math.cos(a))
+
+
+def solver_defaults_for(p: Params) -> dict:
+    """Gravity tilted by the angle (unless the user sets gravity)."""
+    return {"gravity": gravity_for(p.angle)}
+
+
+def reference_speed(p: Params, solver) -> float:
+    """The speed reached after sliding the wall's length without friction."""
+    g = math.sqrt(sum(v * v for v in solver.gravity))
+    return max(math.sqrt(2.0 * g * math.sin(math.radians(p.angle)) * p.length), 1.0)
+
+
+def build(case, device):
+    from . import Setup
+
+    p, solver = case.scene, case.solver
+    g = math.sqrt(sum(v * v for v in solver.gravity))
+    if abs(solver.gravity[1]) > 1e-9 * g or abs(solver.gravity[0] - gravity_for(p.angle, g)[0]) > 1e-6 * g:
+        raise ValueError(f"friction_slide sets gravity from angle = {p.angle} degrees; the solver's gravity is {solver.gravity} "
+                         f"(make the case with make_case('friction_slide', ...) so that gravity follows the angle)")
+    d = p.d0
+    nx, ny = round(p.length / d), round(p.width / d)
+    b = SceneBuilder(d, solver.rho0)
+    xs = (np.arange(nx) + 0.5) * d - 0.25 * p.length
+    ys = (np.arange(ny) + 0.5) * d - 0.5 * p.width
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    for layer, kind in ((0, "wall"), (1, "dummy"), (2, "dummy")):
+        b.add_particles(np.stack([X.ravel(), Y.ravel(), np.full(X.size, -0.5 * d - layer * d)], 1), kind)
+    shape = box_shape(p.box, d, p.specific_gravity * solver.rho0)
+    z0 = -shape.points[:, 2].min() + 0.5 * d  # bottom particles touch the wall particles (r = d)
+    b.add_body(shape, (0.0, 0.0, z0), quat_from_axis_angle((0, 0, 1), math.radians(p.yaw)), name="box")
+    model, state = b.finalize(solver, solver.sound_speed, device, domain_margin=solver.domain_margin or p.length)
+    return Setup(model, state, [], {"angle_deg": p.angle, "mu": solver.friction_mu}, body_names=["box"])
