@@ -236,15 +236,16 @@ def test_small_particles_do_not_act_on_water(device):
 
 
 def test_many_bodies(device):
-    """2,000 small bodies (boxes of 8 and collinear pairs) in free flight for 100 steps: each centroid
-    follows its parabola (1e-5 m: float32 positions near 5 m are good to ~5e-7 m per step) and
-    each body keeps its shape; the collinear ones turn without NaN."""
+    """2,000 small bodies (boxes of 8 and collinear pairs), 1 m apart, in free flight for 100 steps:
+    each centroid follows its parabola (1e-4 m: 100 float32 position updates at up to 13 m from the
+    origin round off at most 100 x ulp(13 m) / 2 = 5e-5 m) and each body keeps its shape; the
+    collinear ones turn without NaN."""
     rng = np.random.default_rng(5)
     g = np.array([0.0, 0.0, -9.81])
     bodies = []
     for k in range(2000):
         shape = box_shape((0.2, 0.2, 0.2), D0, 700.0) if k % 2 == 0 else line_shape(2, D0, 700.0)
-        pos = np.array([(k % 40) * 0.5, ((k // 40) % 50) * 0.5, 0.0])
+        pos = np.array([k % 13, (k // 13) % 13, k // 169], dtype=np.float64)
         bodies.append((shape, pos, quat_from_axis_angle(rng.normal(size=3), rng.uniform(0, 3)), rng.normal(size=3), rng.normal(size=3) * 3))
     model, state, solver = free_solver(device, bodies, gravity=g, margin=20.0)
     q0 = state.body_q.numpy().astype(np.float64)
@@ -256,11 +257,13 @@ def test_many_bodies(device):
     q1 = state.body_q.numpy().astype(np.float64)
     assert np.all(np.isfinite(q1))
     exact = q0[:, :3] + v0 * t + 0.5 * g * t * t
-    assert np.max(np.abs(q1[:, :3] - exact)) <= 1e-5
+    assert int(solver.body_contacts.numpy().max()) == 0  # none touched another
+    assert np.max(np.abs(q1[:, :3] - exact)) <= 1e-4
     x1 = body_particles(model, state)[0]
     for k in (0, 1, 1998, 1999):
         sel = body == k
-        np.testing.assert_allclose(pair_distances(x1[sel]), pair_distances(x0[sel]), atol=1e-6)  # float32 rounding
+        # float32 positions up to 13 m from the origin are spaced 1e-6 m: a distance is off by up to ~2 of those
+        np.testing.assert_allclose(pair_distances(x1[sel]), pair_distances(x0[sel]), atol=4e-6)
 
 
 def test_collinear_body_no_nan(device):
@@ -312,3 +315,35 @@ def test_rigid_particle_without_body_is_rejected():
     b.add_particles([[0.0, 0.0, 0.0]], "rigid")
     with pytest.raises(ValueError, match="belongs to no body"):
         b.finalize(SolverConfig(sound_speed=10.0), 10.0, "cpu")
+
+
+@pytest.mark.skipif(not wp.is_cuda_available(), reason="needs CUDA")
+def test_cpu_cuda_agreement_bodies():
+    """The same body runs on CPU and on CUDA (graph replay) agree within float tolerance: a box
+    sliding down a 30 degree wall for 0.2 s, centres within 1e-3 m (1 % of d0: atomic sums add in a
+    different order on the GPU, and contacts amplify float32 round-off), and a free log within 1e-5 m."""
+    res = {}
+    for dev in ("cpu", "cuda:0"):
+        sim = warpmps.Simulation("friction_slide", device=dev, angle=30.0, duration=0.2)
+        sim.run()
+        model, state, solver = free_solver(dev, [(log_shape(LogParams()), (0, 0, 0), (0, 0, 0, 1), (3, 1, 4), (1, 2, 5))], gravity=(0, 0, -9.81))
+        solver.time_end.fill_(0.25)
+        solver.advance_to(0.25)
+        res[dev] = (sim.bodies_array("position")[-1], state.body_q.numpy()[0, :3].astype(np.float64))
+    assert np.max(np.abs(res["cpu"][0] - res["cuda:0"][0])) <= 1e-3
+    assert np.max(np.abs(res["cpu"][1] - res["cuda:0"][1])) <= 1e-5
+
+
+def test_reorder_keeps_bodies(device):
+    """Reordering particles by cell (every 10 steps here) permutes the rest shapes and body ids with
+    them: the sliding box ends where it ends without reordering (1e-4 m: only the order of float32
+    sums changes)."""
+    ends = []
+    for interval in (0, 10):
+        sim = warpmps.Simulation("friction_slide", device=device, angle=30.0, duration=0.1, reorder_interval=interval, length=2.0,
+                                 width=1.0)
+        sim.run()
+        ends.append(sim.bodies_array("position")[-1, 0])
+        if interval:
+            assert sim.solver.reorders > 0
+    assert np.max(np.abs(ends[0] - ends[1])) <= 1e-4
