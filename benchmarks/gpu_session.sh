@@ -7,7 +7,7 @@ mkdir -p "$OUT"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader > "$OUT/card.txt" 2>&1
 python3 -c "import warp; print(warp.config.version)" > "$OUT/warp_version.txt" 2>&1
 date -u > "$OUT/date.txt"
-timeout ${T_TESTS:-240} python3 -m pytest -q -ra tests/test_solver.py tests/test_kernels.py -k "cuda" > "$OUT/pytest_cuda.log" 2>&1
+timeout ${T_TESTS:-240} python3 -m pytest -q -ra tests/test_solver.py tests/test_kernels.py tests/test_rigid_kernels.py tests/test_bodies.py -k "cuda" > "$OUT/pytest_cuda.log" 2>&1
 echo "rc=$?" >> "$OUT/pytest_cuda.log"
 tail -3 "$OUT/pytest_cuda.log"
 timeout ${T_BENCH:-120} python3 benchmarks/throughput.py --device cuda --particles 250000 1000000 --steps 100 --stages --json "$OUT/throughput.json" > "$OUT/throughput.log" 2>&1

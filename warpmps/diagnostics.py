@@ -56,6 +56,13 @@ class ProbePressure(Diagnostic):
         return Stage("probes", lambda: ops.launch_probe_pressure(m, solver.grid, s.particle_count, self.probe_x, s.dt, solver.x_star,
                                                                  solver.p_new, self.probe_sum, self.probe_weight), [probes])
 
+    def state(self):
+        return {"sum": self.probe_sum.numpy(), "weight": self.probe_weight.numpy()}
+
+    def load_state(self, st):
+        self.probe_sum.assign(wp.array(st["sum"], dtype=float, device=self.probe_sum.device))
+        self.probe_weight.assign(wp.array(st["weight"], dtype=float, device=self.probe_weight.device))
+
     def sample(self, sim):
         tot = self.probe_sum.numpy().astype(np.float64)
         w = self.probe_weight.numpy().astype(np.float64)

@@ -64,6 +64,7 @@ class Simulation:
         self.bodies = {"position": [], "orientation": [], "velocity": [], "angular_velocity": []}
         self.wall_time = 0.0
         self.stopped = None  # the GuardTrip that stopped the run, if any
+        self.output_index = 0  # samples taken after the initial one (output time k = k * output_interval)
         self._sample()
 
     # ------------------------------------------------------------------ clock and arrays
@@ -152,10 +153,11 @@ class Simulation:
         """/bodies/<name> as a numpy array [T, K, 3 or 4]."""
         return np.asarray(self.bodies[name])
 
-    def run(self, duration: float | None = None, progress: bool = False, raise_on_trip: bool = True):
+    def run(self, duration: float | None = None, progress: bool = False, raise_on_trip: bool = True, on_output=None):
         """Run for ``duration`` simulated seconds (default: the case's), sampling diagnostics every
         output interval. On a guard trip the run stops with the last good state and the samples so
-        far; the GuardTrip is raised (or returned, with raise_on_trip=False)."""
+        far; the GuardTrip is raised (or returned, with raise_on_trip=False). ``on_output(sim)`` is
+        called after each sample (the CLI writes files there, off the step's hot path)."""
         duration = self.case.run.duration if duration is None else duration
         if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 1e-9):
             raise ValueError(f"duration = {duration!r} is out of range: allowed [1e-09, inf) s")
@@ -164,14 +166,20 @@ class Simulation:
         t_end = t_start + duration
         bar = ProgressBar(t_end, label=self.case.name, start=t_start, enabled=progress)
         t0 = _time.perf_counter()
-        k = 1
         try:
             progress_cb = (lambda t, n: bar.update(t, self.steps, self.dt)) if progress else None
             while not self.solver.reached(self.time, t_end):
-                target = min(t_start + k * interval, t_end)
+                target = (self.output_index + 1) * interval
+                if self.solver.reached(self.time, target):  # already there (a run that ended between output times)
+                    self.output_index += 1
+                    continue
+                target = min(target, t_end)
                 self.solver.advance_to(target, on_progress=progress_cb)
+                if self.solver.reached(self.time, (self.output_index + 1) * interval):
+                    self.output_index += 1
                 self._sample()
-                k += 1
+                if on_output is not None:
+                    on_output(self)
         except GuardTrip as trip:
             self.stopped = trip
             bar.close(f"stopped: {trip}")
@@ -188,9 +196,24 @@ class Simulation:
     def series_array(self, name):
         return np.asarray(self.series[name])
 
+    # ------------------------------------------------------------------ restart
+    @classmethod
+    def restart(cls, path, device=None):
+        """A Simulation continued from the checkpoint in the run file ``path``."""
+        import h5py
+
+        from .io.checkpoint import case_from_file, read_checkpoint
+
+        with h5py.File(path, "r") as f:
+            if "checkpoint" not in f:
+                raise ValueError(f"{path} holds no checkpoint (write one with write(path, checkpoint=True))")
+            sim = cls(case_from_file(f), device=device)
+            read_checkpoint(sim, f)
+        return sim
+
     # ------------------------------------------------------------------ output
-    def write(self, path):
+    def write(self, path, checkpoint=True):
         """Write the HDF5 run file (atomically: written beside, then renamed)."""
         from .io.hdf5 import write_run
 
-        write_run(self, path)
+        write_run(self, path, checkpoint=checkpoint)

@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 
-def write_run(sim, path):
+def write_run(sim, path, checkpoint=True):
     from .. import __version__
 
     path = os.fspath(path)
@@ -64,6 +64,10 @@ def write_run(sim, path):
                     ds = bg.create_dataset(name, data=data)
                     ds.attrs["units"] = units[name]
                     ds.attrs["shape"] = "[T, K, 4]" if name == "orientation" else "[T, K, 3]"
+            if checkpoint:
+                from .checkpoint import write_checkpoint
+
+                write_checkpoint(sim, f.create_group("checkpoint"))
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

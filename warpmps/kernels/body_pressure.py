@@ -1,16 +1,18 @@
-"""Pressure of rigid-body particles from the surrounding water (hydrostatic extrapolation).
+"""Pressure of rigid-body particles from the surrounding water.
 
 A body's particles form a rigid lattice, so the equation of state cannot give them the water's
 load: an inner particle, surrounded by its own body, always has n = n0 and p = 0, and water
-particles facing it would see a false free surface. Instead, a body particle i takes the pressure
-the water around it extrapolates to its position (as for solid boundaries in Adami, Hu & Adams
-2012), with the MPS weight w of eq. 7:
+particles facing it would see a false free surface. Instead, a body particle i takes the mean
+pressure of the water around it, weighted by the MPS weight w of eq. 7 (the usual MPS treatment
+of wall pressure as the neighbouring fluid's):
 
-    p_i = max(0, sum_j w(r_ij, r_ei) [p_j + rho0 g . (x_i - x_j)] / sum_j w(r_ij, r_ei)),
+    p_i = sum_j w(r_ij, r_ei) p_j / sum_j w(r_ij, r_ei)
 
 over the water particles j within r_ei; p_i = 0 with no water in range (a body in air). This p_i
-then enters eq. 2 for the body particle and its water neighbours, so the water pushes the body with
-its own hydrostatic pressure and the buoyancy is the weight of the displaced water.
+enters eq. 2 for the body particle and its water neighbours. (The hydrostatic extrapolation
+p_j + rho0 g . (x_i - x_j) of Adami, Hu & Adams 2012 was tried: with eq. 2's symmetric form it
+leaves a floating log 0.08 deeper in submerged fraction than Archimedes, against 0.04 for the plain
+mean; docs/validation.md.)
 Only body particles are written; they read only water particles, which this kernel leaves alone,
 so the pressure array is both read and written.
 """
@@ -43,9 +45,9 @@ def body_pressure(
         r = wp.length(particle_x[j] - xi)
         w = weight(r, rei)
         if w > 0.0:
-            s += w * (particle_p[j] + params.rho0 * wp.dot(params.gravity, xi - particle_x[j]))
+            s += w * particle_p[j]
             sw += w
     p = float(0.0)
     if sw > 0.0:
-        p = wp.max(s / sw, 0.0)
+        p = s / sw
     particle_p[i] = p

@@ -9,9 +9,10 @@ the friction force on i opposes the slip,
 
 with m_ij the pair's reduced contact mass along the slip direction (:mod:`.contact`: each of a
 body's N_b contacts moves its share of the body's effective mass at that point, rotation
-included). The cap m_ij |xi| / dt is the impulse that stops the pair's slip in one step, and the
-N_b contacts of a body together at most stop it, so friction never reverses the slip within a
-step. With
+included). The cap m_ij |xi| / dt is the impulse that stops the pair's slip in one step, so no pair's
+friction alone ever reverses its slip, and the N_b contacts of a translating body together at
+most stop it. (A body that also turns on several contacts can see a small slip reversed by the
+impulses of its other contacts, which this one-pass, Jacobi-style cap does not see.) With
 the default mu = 0.25 and gamma = 0.2, mu gamma pi = 0.157 as in the paper. Antisymmetric in
 (i, j). Output: the acceleration sum_j F_ij / m_i.
 """

@@ -1,0 +1,93 @@
+"""Checkpoints: the full state of a run in an HDF5 group, and restart from it.
+
+A checkpoint holds every per-particle array of the model and the state (in their current,
+possibly reordered order), the active count, the clock (time, step, dt), the bodies' poses,
+velocities and angular momenta, the solver's speed maximum (it sets the next dt) and reordering
+counter, each diagnostic's accumulators, and the series sampled so far; the run file's root
+attribute ``config`` holds the case. Restoring all of it into a Simulation built from the same
+case makes the continued run follow the uninterrupted one exactly (bit for bit on the CPU).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import warp as wp
+
+from ..config import Case
+
+PARTICLE_MODEL = ("particle_kind", "particle_diameter", "particle_volume", "particle_density", "particle_body", "particle_id", "particle_rest")
+PARTICLE_STATE = ("particle_x", "particle_v", "particle_p", "particle_n")
+CLOCK = ("particle_count", "time", "step", "dt")
+BODY_STATE = ("body_q", "body_v", "body_w", "body_L")
+
+
+def _set(arr: wp.array, values):
+    arr.assign(wp.array(np.asarray(values), dtype=arr.dtype, device=arr.device))
+
+
+def write_checkpoint(sim, group):
+    """Write sim's full state into the h5py group."""
+    m, s, solver = sim.model, sim.state, sim.solver
+    for name in PARTICLE_MODEL:
+        group.create_dataset(name, data=getattr(m, name).numpy(), compression="gzip", compression_opts=1)
+    for name in PARTICLE_STATE:
+        group.create_dataset(name, data=getattr(s, name).numpy(), compression="gzip", compression_opts=1)
+    for name in CLOCK + BODY_STATE:
+        group.create_dataset(name, data=getattr(s, name).numpy())
+    group.create_dataset("speed_max", data=solver.speed_max.numpy())
+    group.attrs["steps_since_reorder"] = solver._steps_since_reorder
+    group.attrs["reorders"] = solver.reorders
+    group.attrs["wall_time_s"] = sim.wall_time
+    group.attrs["output_index"] = sim.output_index
+    diag = group.create_group("diagnostics")
+    for d in sim.diagnostics:
+        st = d.state() if hasattr(d, "state") else {}
+        for key, val in st.items():
+            diag.create_dataset(f"{d.name}.{key}", data=val)
+    group.attrs["time"] = float(s.time.numpy()[0])
+    group.attrs["step"] = int(s.step.numpy()[0])
+
+
+def case_from_file(f) -> Case:
+    from .. import scenes
+
+    cfg = json.loads(f.attrs["config"])
+    values = {}
+    values.update(cfg["scene"])
+    values.update(cfg["solver"])
+    values.update(cfg["run"])
+    for k, v in list(values.items()):
+        if isinstance(v, list):
+            values[k] = tuple(v)
+    return scenes.make_case(cfg["case"], values)
+
+
+def read_checkpoint(sim, f):
+    """Restore the checkpoint of the open run file f into sim (built from the same case)."""
+    g = f["checkpoint"]
+    m, s, solver = sim.model, sim.state, sim.solver
+    if g["particle_kind"].shape[0] != m.capacity:
+        raise ValueError(f"the checkpoint holds {g['particle_kind'].shape[0]} particle slots, the case builds {m.capacity}: "
+                         "restart with the configuration stored in the file")
+    for name in PARTICLE_MODEL:
+        _set(getattr(m, name), g[name][...])
+    for name in PARTICLE_STATE + CLOCK + BODY_STATE:
+        _set(getattr(s, name), g[name][...])
+    _set(solver.speed_max, g["speed_max"][...])
+    solver._steps_since_reorder = int(g.attrs["steps_since_reorder"])
+    solver.reorders = int(g.attrs["reorders"])
+    sim.wall_time = float(g.attrs["wall_time_s"])
+    sim.output_index = int(g.attrs["output_index"])
+    for d in sim.diagnostics:
+        if hasattr(d, "load_state"):
+            d.load_state({k.split(".", 1)[1]: g["diagnostics"][k][...] for k in g["diagnostics"] if k.startswith(d.name + ".")})
+    # the series sampled before the checkpoint
+    sim.series = {"time": list(f["series/time"][...])}
+    for name in list(sim.series_meta):
+        if name != "time":
+            sim.series[name] = [np.asarray(v) for v in f[f"series/{name}"][...]]
+    if "bodies" in f:
+        for key in sim.bodies:
+            sim.bodies[key] = [np.asarray(v) for v in f[f"bodies/{key}"][...]]
