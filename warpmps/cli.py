@@ -2,11 +2,15 @@
 
     warpmps cases
     warpmps run [CASE] [--device cpu|cuda] [--out DIR] [--duration S] [--d0 M] [--set KEY=VALUE ...] [--quiet]
+                [--no-usd] [--fps N] [--frames] [--restart FILE] [--checkpoint-interval S]
+    warpmps export-usd RUN.h5 [--out FILE] [--fps N]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import sys
 import tempfile
@@ -27,7 +31,69 @@ def _parser():
     r.add_argument("--d0", type=float, default=None, help="particle diameter in metres (default: the case's)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a scene or solver parameter (repeatable)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--no-usd", action="store_true", help="do not write DIR/CASE.usdc")
+    r.add_argument("--fps", type=float, default=None, help="USD frame rate (default: the largest rate <= 50 that the output interval divides)")
+    r.add_argument("--frames", action="store_true", help="also write particle frames to DIR/CASE.frames.h5")
+    r.add_argument("--restart", default=None, metavar="FILE", help="continue the run from the checkpoint in FILE (a CASE.h5)")
+    r.add_argument("--checkpoint-interval", type=float, default=None, metavar="S",
+                   help="rewrite DIR/CASE.h5 with a checkpoint every S simulated seconds (default: a tenth of the duration)")
+    e = sub.add_parser("export-usd", help="turn the particle frames of a run into USD")
+    e.add_argument("run", help="a run file CASE.h5 written with --frames")
+    e.add_argument("--out", default=None, help="the USD file (default: beside the run file, CASE.usdc)")
+    e.add_argument("--fps", type=float, default=None, help="frame rate (default: from the frame times)")
     return p
+
+
+def frame_step(output_interval, fps=None):
+    """(frames per second, samples per frame): every k-th sample is a frame, k >= 1 an integer."""
+    if fps is None:
+        k = max(1, int(round(1.0 / (50.0 * output_interval) + 0.4999999)))
+        return 1.0 / (k * output_interval), k
+    if not fps > 0:
+        raise ConfigError(f"--fps = {fps!r} must be > 0")
+    k = 1.0 / (fps * output_interval)
+    if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
+        raise ConfigError(f"--fps = {fps:g}: a frame must be a whole number of output intervals ({output_interval:g} s); allowed: "
+                          f"{1.0 / output_interval:g} / k for k = 1, 2, 3, ...")
+    return fps, int(round(k))
+
+
+def export_usd(args):
+    import h5py
+
+    from .io.frames import read_frames
+    from .io.usd import UsdWriter
+    from .model import KIND_NAMES
+
+    if not os.path.exists(args.run):
+        return _fail(f"run file {args.run!r} does not exist")
+    stem, _ = os.path.splitext(args.run)
+    frames_path = stem + ".frames.h5"
+    if not os.path.exists(frames_path):
+        return _fail(f"no particle frames beside {args.run} (expected {frames_path}; run with --frames)")
+    with h5py.File(args.run, "r") as f:
+        if "checkpoint" not in f:
+            return _fail(f"{args.run} holds no checkpoint, which export-usd reads the boundary and body shapes from")
+        g = f["checkpoint"]
+        n = int(g["particle_count"][0])
+        kind = g["particle_kind"][:n]
+        wall = kind == KIND_NAMES["wall"]
+        x = g["particle_x"][:n]
+        d = g["particle_diameter"][:n]
+        body = g["particle_body"][:n]
+        rest = g["particle_rest"][:n]
+        names = json.loads(f["bodies"].attrs["names"]) if "bodies" in f else []
+    times = [t for t, *_ in read_frames(frames_path)]
+    if not times:
+        return _fail(f"{frames_path} holds no frame")
+    fps = args.fps or (1.0 / (times[1] - times[0]) if len(times) > 1 else 1.0)
+    out = args.out or stem + ".usdc"
+    w = UsdWriter(out, fps, kinds=tuple(KIND_NAMES))
+    w.begin_arrays(x[wall], d[wall], [(nm, rest[body == k], d[body == k]) for k, nm in enumerate(names)])
+    for t, rows, bp, bo in read_frames(frames_path):
+        w.write_arrays(w.frame_of(t), rows["position"], rows["id"], rows["diameter"], rows["velocity"], {"pressure": rows["pressure"]}, bp, bo)
+    print(f"warpmps: wrote {len(times)} frames to {out}", file=sys.stderr)
+    return 0
 
 
 def _fail(msg, code=2):
@@ -47,6 +113,8 @@ def _check_out_dir(path):
 
 def main(argv=None):
     args = _parser().parse_args(argv)
+    if args.command == "export-usd":
+        return export_usd(args)
     if args.command == "cases":
         for name, spec in scenes.CASES.items():
             print(f"{name:14s} {spec.description}")
@@ -74,6 +142,11 @@ def main(argv=None):
             if not wp.is_cuda_available():
                 raise ConfigError(f"--device = {args.device!r}: no CUDA device is available here; allowed: cpu")
         _check_out_dir(args.out)
+        fps, per_frame = frame_step(case.run.output_interval, args.fps)
+        if args.checkpoint_interval is not None and not (args.checkpoint_interval > 0 and math.isfinite(args.checkpoint_interval)):
+            raise ConfigError(f"--checkpoint-interval = {args.checkpoint_interval!r} must be > 0 (s)")
+        if args.restart is not None and not os.path.exists(args.restart):
+            raise ConfigError(f"--restart = {args.restart!r} does not exist")
     except ConfigError as e:
         return _fail(str(e))
 
@@ -81,14 +154,58 @@ def main(argv=None):
     from .solver import GuardTrip
 
     try:
-        sim = Simulation(case, device=args.device)
-    except (ValueError, ConfigError) as e:
+        if args.restart is not None:
+            sim = Simulation.restart(args.restart, device=args.device)
+            if sim.case.name != case.name:
+                return _fail(f"--restart {args.restart} holds a {sim.case.name!r} run, not {case.name!r}")
+        else:
+            sim = Simulation(case, device=args.device)
+    except (ValueError, ConfigError, OSError) as e:
         return _fail(str(e))
+    total = case.run.duration if (args.restart is None or args.duration is not None) else sim.case.run.duration
+    case = sim.case
+    path = os.path.join(args.out, f"{case.name}.h5")
+    usd = frames = None
+    if not args.no_usd:
+        from .io.usd import UsdWriter
+
+        usd = UsdWriter(os.path.join(args.out, f"{case.name}.usdc"), fps, kinds=("fluid",))
+        if args.restart is not None:
+            usd.resume(sim)
+        else:
+            usd.begin(sim)
+            usd.write(sim)
+    if args.frames:
+        from .io.frames import FrameWriter
+
+        frames = FrameWriter(os.path.join(args.out, f"{case.name}.frames.h5"))
+        if args.restart is not None:
+            frames.resume(sim.time)
+        else:
+            frames.write(sim)
+    every = args.checkpoint_interval or total / 10.0
+    last_checkpoint = [sim.time]
+
+    last_frame = [sim.output_index]
+
+    def on_output(s):
+        at_output_time = abs(s.time - s.output_index * case.run.output_interval) <= 1e-9 * max(1.0, s.time)
+        if at_output_time and s.output_index % per_frame == 0 and s.output_index != last_frame[0]:
+            last_frame[0] = s.output_index
+            if usd is not None:
+                usd.write(s)
+            if frames is not None:
+                frames.write(s)
+        if s.time >= last_checkpoint[0] + every - 1e-12:
+            s.write(path)
+            last_checkpoint[0] = s.time
     if not args.quiet:
         print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count} particles, d0 = {sim.model.d0:g} m, "
               f"c = {sim.model.sound_speed:.4g} m/s, {case.run.duration:g} s", file=sys.stderr)
-    trip = sim.run(progress=not args.quiet, raise_on_trip=False)
-    path = os.path.join(args.out, f"{case.name}.h5")
+    trip = sim.run(max(total - sim.time, 1e-9) if args.restart else None, progress=not args.quiet, raise_on_trip=False,
+                   on_output=on_output)
+    if frames is not None:
+        frames.close()
     try:
         sim.write(path)
     except (OSError, ValueError) as e:

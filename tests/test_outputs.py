@@ -1,0 +1,128 @@
+"""USD and HDF5 outputs (issue 5): read back with pxr and h5py, a killed run, restart from the CLI."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from warpmps.cli import main
+from warpmps.io.frames import read_frames
+from warpmps.io.usd import UsdWriter
+
+pxr = pytest.importorskip("pxr")
+from pxr import Usd, UsdGeom  # noqa: E402
+
+DAM = ["--set", "d0=0.01", "--set", "output_interval=0.0025"]
+
+
+def test_usd_matches_hdf5_frames(tmp_path):
+    out = str(tmp_path)
+    assert main(["run", "dam_break", "--device", "cpu", "--out", out, "--duration", "0.02", "--frames", "--fps", "400", "--quiet"] + DAM) == 0
+    st = Usd.Stage.Open(os.path.join(out, "dam_break.usdc"))
+    assert UsdGeom.GetStageMetersPerUnit(st) == 1.0 and UsdGeom.GetStageUpAxis(st) == "Z"
+    assert st.GetTimeCodesPerSecond() == 400 and st.GetFramesPerSecond() == 400
+    frames = list(read_frames(os.path.join(out, "dam_break.frames.h5")))
+    assert len(frames) == 9  # t = 0, 0.0025, ..., 0.02
+    assert st.GetStartTimeCode() == 0 and st.GetEndTimeCode() == 8
+    water = UsdGeom.Points(st.GetPrimAtPath("/World/Water"))
+    samples = water.GetPointsAttr().GetTimeSamples()
+    assert samples == list(range(9))
+    assert st.GetPrimAtPath("/World/Boundary").IsValid()
+    for k, (t, rows, _, _) in enumerate(frames):
+        fluid = rows["kind"] == 0
+        pts = np.asarray(water.GetPointsAttr().Get(k))
+        assert np.array_equal(pts, rows["position"][fluid])  # the same float32 values
+        ids = np.asarray(water.GetIdsAttr().Get(k))
+        widths = np.asarray(water.GetWidthsAttr().Get(k))
+        vel = np.asarray(water.GetVelocitiesAttr().Get(k))
+        assert len(ids) == len(widths) == len(vel) == len(pts)
+        assert np.array_equal(ids, rows["id"][fluid])
+        np.testing.assert_array_equal(widths, rows["diameter"][fluid])
+        p = np.asarray(UsdGeom.PrimvarsAPI(water.GetPrim()).GetPrimvar("pressure").Get(k))
+        assert len(p) == len(pts)
+
+
+def test_usd_bodies_and_changing_count(tmp_path):
+    """Body transforms follow /bodies/; a particle count that changes between frames keeps ids and
+    widths matching every sample."""
+    out = str(tmp_path)
+    args = ["run", "log_drop", "--device", "cpu", "--out", out, "--duration", "0.06", "--quiet", "--set", "logs=2", "--set", "trunk_length=0.6",
+            "--set", "root_length=0.3", "--set", "output_interval=0.02"]
+    assert main(args) == 0
+    st = Usd.Stage.Open(os.path.join(out, "log_drop.usdc"))
+    with h5py.File(os.path.join(out, "log_drop.h5")) as f:
+        pos = f["bodies/position"][...]
+        quat = f["bodies/orientation"][...]
+    prim = st.GetPrimAtPath("/World/Bodies/log_1")
+    tr = prim.GetAttribute("xformOp:translate")
+    assert tr.GetTimeSamples() == [0.0, 1.0, 2.0, 3.0]
+    for k in range(4):
+        np.testing.assert_allclose(np.asarray(tr.Get(k)), pos[k, 1], rtol=0, atol=1e-6)
+        q = prim.GetAttribute("xformOp:orient").Get(k)
+        np.testing.assert_allclose([q.GetImaginary()[0], q.GetImaginary()[1], q.GetImaginary()[2], q.GetReal()], quat[k, 1], atol=1e-6)
+    # a synthetic stage whose count changes every frame
+    w = UsdWriter(str(tmp_path / "count.usdc"), fps=10)
+    w.begin_arrays(np.zeros((0, 3)), np.zeros(0), [])
+    for k, n in enumerate((5, 9, 3)):
+        w.write_arrays(k, np.random.rand(n, 3), np.arange(n) + 100 * k, np.full(n, 0.1), np.zeros((n, 3)), {"pressure": np.zeros(n)})
+    st2 = Usd.Stage.Open(str(tmp_path / "count.usdc"))
+    water = UsdGeom.Points(st2.GetPrimAtPath("/World/Water"))
+    for k, n in enumerate((5, 9, 3)):
+        assert len(water.GetPointsAttr().Get(k)) == len(water.GetIdsAttr().Get(k)) == len(water.GetWidthsAttr().Get(k)) == n
+        assert list(water.GetIdsAttr().Get(k)) == list(range(100 * k, 100 * k + n))
+
+
+def test_killed_run_leaves_readable_files(tmp_path):
+    """SIGKILL mid-run: the USD stage, the frames file and the run file open and hold whole frames."""
+    out = str(tmp_path)
+    cmd = [sys.executable, "-m", "warpmps", "run", "dam_break", "--device", "cpu", "--out", out, "--duration", "5", "--frames", "--fps", "400",
+           "--checkpoint-interval", "0.0025", "--quiet"] + DAM
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    frames_dir = os.path.join(out, "dam_break.usd_frames")
+    deadline = time.time() + 240
+    try:
+        while time.time() < deadline:
+            if os.path.isdir(frames_dir) and len([n for n in os.listdir(frames_dir) if n.startswith("frame_")]) >= 4:
+                break
+            assert proc.poll() is None, "the run ended before it could be killed"
+            time.sleep(0.2)
+        else:
+            pytest.fail("the run wrote fewer than 4 frames in 240 s")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    st = Usd.Stage.Open(os.path.join(out, "dam_break.usdc"))
+    water = UsdGeom.Points(st.GetPrimAtPath("/World/Water"))
+    samples = water.GetPointsAttr().GetTimeSamples()
+    assert len(samples) >= 3
+    for k in samples:
+        n = len(water.GetPointsAttr().Get(k))
+        assert n > 0 and len(water.GetIdsAttr().Get(k)) == n and len(water.GetWidthsAttr().Get(k)) == n
+    frames = list(read_frames(os.path.join(out, "dam_break.frames.h5")))
+    assert len(frames) >= 3
+    for t, rows, _, _ in frames:
+        assert len(rows["position"]) == len(rows["id"]) > 0 and np.all(np.isfinite(rows["position"]))
+    with h5py.File(os.path.join(out, "dam_break.h5")) as f:
+        assert len(f["series/time"]) >= 2 and "checkpoint" in f
+
+
+def test_cli_restart_continues(tmp_path):
+    out = str(tmp_path)
+    base = ["run", "dam_break", "--device", "cpu", "--out", out, "--quiet", "--no-usd"] + DAM
+    assert main(base + ["--duration", "0.01"]) == 0
+    assert main(base + ["--duration", "0.02", "--restart", os.path.join(out, "dam_break.h5")]) == 0
+    with h5py.File(os.path.join(out, "dam_break.h5")) as f:
+        t = f["series/time"][...]
+        assert t[-1] == pytest.approx(0.02) and len(t) == 9 and np.all(np.diff(t) > 0)
+
+
+def test_export_usd_bad_input(tmp_path, capsys):
+    assert main(["export-usd", str(tmp_path / "missing.h5")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["run", "dam_break", "--device", "cpu", "--out", str(tmp_path), "--duration", "0.005", "--quiet", "--fps", "7"] + DAM) == 2
+    assert "whole number of output intervals" in capsys.readouterr().err

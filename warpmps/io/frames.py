@@ -1,0 +1,116 @@
+"""Particle frames in HDF5, appended one frame at a time (``CASE.frames.h5``).
+
+Layout (all chunked and gzip-compressed, growing along the first axis):
+``/frames/time`` [F] (s), ``/frames/offset`` [F + 1] (frame k is rows offset[k]:offset[k+1] of the
+particle datasets, so the count may change between frames), ``/frames/position`` [P, 3] (m),
+``/frames/velocity`` [P, 3] (m/s), ``/frames/id`` [P], ``/frames/diameter`` [P] (m),
+``/frames/kind`` [P] (kind codes, names in the ``kinds`` attribute), ``/frames/pressure`` [P] (Pa),
+and ``/frames/body_position`` [F, K, 3], ``/frames/body_orientation`` [F, K, 4] (x, y, z, w).
+The file is written in HDF5's single-writer/multiple-reader mode and flushed after every frame,
+so a run that is killed leaves a file that opens and holds every whole frame (``offset`` and
+``time`` are extended last).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import h5py
+import numpy as np
+
+from ..model import KIND_NAMES
+
+
+class FrameWriter:
+    def __init__(self, path, kinds=None):
+        self.path = os.fspath(path)
+        self.kinds = None if kinds is None else [KIND_NAMES[k] for k in kinds]
+        self.f = None
+
+    def _create(self, n_bodies):
+        f = h5py.File(self.path, "w", libver="latest")
+        g = f.create_group("frames")
+        g.attrs["kinds"] = json.dumps(KIND_NAMES)
+        opts = dict(compression="gzip", compression_opts=1)
+        g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+        g.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
+        for name, width, dtype in (("position", 3, "f4"), ("velocity", 3, "f4"), ("id", 0, "i4"), ("diameter", 0, "f4"), ("kind", 0, "i1"),
+                                   ("pressure", 0, "f4")):
+            shape, maxshape, chunks = ((0, width), (None, width), (65536, width)) if width else ((0,), (None,), (65536,))
+            g.create_dataset(name, shape=shape, maxshape=maxshape, dtype=dtype, chunks=chunks, **opts)
+        if n_bodies:
+            g.create_dataset("body_position", shape=(0, n_bodies, 3), maxshape=(None, n_bodies, 3), dtype="f8", chunks=(64, n_bodies, 3))
+            g.create_dataset("body_orientation", shape=(0, n_bodies, 4), maxshape=(None, n_bodies, 4), dtype="f8", chunks=(64, n_bodies, 4))
+        for name, unit in (("time", "s"), ("position", "m"), ("velocity", "m/s"), ("diameter", "m"), ("pressure", "Pa")):
+            g[name].attrs["units"] = unit
+        f.swmr_mode = True
+        self.f = f
+
+    def write(self, sim):
+        n = sim.particle_count
+        kind = sim.model.particle_kind.numpy()[:n]
+        sel = np.ones(n, bool) if self.kinds is None else np.isin(kind, self.kinds)
+        bs = sim.body_state() if sim.model.body_count else None
+        if self.f is None:
+            self._create(sim.model.body_count)
+        g = self.f["frames"]
+        rows = {"position": sim.state.particle_x.numpy()[:n][sel], "velocity": sim.state.particle_v.numpy()[:n][sel],
+                "id": sim.model.particle_id.numpy()[:n][sel], "diameter": sim.model.particle_diameter.numpy()[:n][sel],
+                "kind": kind[sel].astype(np.int8), "pressure": sim.state.particle_p.numpy()[:n][sel]}
+        start = int(g["offset"][-1])
+        end = start + int(sel.sum())
+        for name, data in rows.items():
+            ds = g[name]
+            ds.resize(end, axis=0)
+            ds[start:end] = data
+        if bs is not None:
+            for name, key in (("body_position", "position"), ("body_orientation", "orientation")):
+                ds = g[name]
+                ds.resize(ds.shape[0] + 1, axis=0)
+                ds[-1] = bs[key]
+        ds = g["time"]
+        ds.resize(ds.shape[0] + 1, axis=0)
+        ds[-1] = sim.time
+        ds = g["offset"]
+        ds.resize(ds.shape[0] + 1, axis=0)
+        ds[-1] = end
+        self.f.flush()
+
+    def resume(self, t):
+        """Reopen after a restart, keeping the frames at times <= t (s)."""
+        if not os.path.exists(self.path):
+            return
+        f = h5py.File(self.path, "a", libver="latest")
+        g = f["frames"]
+        keep = int(np.searchsorted(g["time"][...], t + 1e-9 * max(1.0, abs(t)), side="right"))
+        end = int(g["offset"][keep])
+        g["time"].resize(keep, axis=0)
+        g["offset"].resize(keep + 1, axis=0)
+        for name in ("position", "velocity", "id", "diameter", "kind", "pressure"):
+            g[name].resize(end, axis=0)
+        for name in ("body_position", "body_orientation"):
+            if name in g:
+                g[name].resize(keep, axis=0)
+        f.swmr_mode = True
+        self.f = f
+
+    def close(self):
+        if self.f is not None:
+            self.f.close()
+            self.f = None
+
+
+def read_frames(path):
+    """Yield (time, dict of per-particle arrays, body positions or None, orientations or None)."""
+    with h5py.File(path, "r", libver="latest", swmr=True) as f:
+        g = f["frames"]
+        t = g["time"][...]
+        off = g["offset"][...]
+        nf = min(len(t), len(off) - 1)
+        for k in range(nf):
+            a, b = int(off[k]), int(off[k + 1])
+            rows = {name: g[name][a:b] for name in ("position", "velocity", "id", "diameter", "kind", "pressure")}
+            bp = g["body_position"][k] if "body_position" in g else None
+            bo = g["body_orientation"][k] if "body_orientation" in g else None
+            yield float(t[k]), rows, bp, bo

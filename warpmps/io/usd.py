@@ -1,0 +1,204 @@
+"""USD export: time-sampled particle points and body transforms that play in usdview, Blender and
+Omniverse. ``pxr`` (usd-core) is imported only here.
+
+Layout of ``CASE.usdc`` (the stage a viewer opens):
+
+- stage metadata: ``metersPerUnit = 1``, ``upAxis = Z``, ``timeCodesPerSecond`` =
+  ``framesPerSecond`` = the frame rate, start and end time codes (integer frames);
+- ``/World/Boundary``: wall particles as ``UsdGeom.Points`` (written once, in
+  ``CASE.usd_frames/static.usdc``, a sublayer);
+- ``/World/Water``: ``UsdGeom.Points`` with time-sampled ``points`` (m), ``ids``, ``widths``
+  (particle diameters, m), ``velocities`` (m/s) and one primvar per chosen field (``pressure`` in
+  Pa, ``number_density``);
+- ``/World/Bodies/<name>``: one ``Xform`` per log with time-sampled ``xformOp:translate`` (centre of
+  mass, m) and ``xformOp:orient`` (unit quaternion), over a static ``Points`` child holding the
+  body's rest shape.
+
+Long runs: every frame is its own small layer ``CASE.usd_frames/frame_NNNNNN.usdc``, stitched into
+the stage as USD value clips, and ``CASE.usdc`` is rewritten (atomically: written beside, then
+renamed) after each frame, so memory does not grow with the run and a killed run leaves a stage
+holding every whole frame written so far. The particle count may change between frames: ``ids``
+and ``widths`` are written with every sample.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..model import KIND_NAMES
+
+
+def _pxr():
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt  # noqa: F401
+
+    return Gf, Sdf, Usd, UsdGeom, Vt
+
+
+FIELDS = {"pressure": ("particle_p", "Pa"), "number_density": ("particle_n", "1")}
+
+
+class UsdWriter:
+    """Writes one frame at a time. Args: path (``.usdc`` or ``.usda``), fps (frames per second),
+    kinds (particle kinds shown as water points), fields (primvars: ``pressure``,
+    ``number_density``)."""
+
+    def __init__(self, path, fps, kinds=("fluid",), fields=("pressure",)):
+        if not (isinstance(fps, (int, float)) and fps > 0):
+            raise ValueError(f"fps = {fps!r} must be > 0")
+        for k in kinds:
+            if k not in KIND_NAMES:
+                raise ValueError(f"kinds: {k!r} is not a particle kind; choose from {', '.join(KIND_NAMES)}")
+        for fld in fields:
+            if fld not in FIELDS:
+                raise ValueError(f"fields: {fld!r} is not exportable; choose from {', '.join(FIELDS)}")
+        self.path = os.fspath(path)
+        self.fps = float(fps)
+        self.kinds = tuple(kinds)
+        self.fields = tuple(fields)
+        stem, _ = os.path.splitext(self.path)
+        self.dir = stem + ".usd_frames"
+        self.frames = []  # frame numbers written
+        self.body_names = []
+
+    # ------------------------------------------------------------------ from a Simulation
+    def frame_of(self, t):
+        return int(round(t * self.fps))
+
+    def begin(self, sim):
+        """Write the static layer (boundaries, body shapes) and the manifest."""
+        n = sim.particle_count
+        kind = sim.model.particle_kind.numpy()[:n]
+        x = sim.state.particle_x.numpy()[:n]
+        d = sim.model.particle_diameter.numpy()[:n]
+        wall = kind == KIND_NAMES["wall"]
+        bodies = []
+        if sim.model.body_count:
+            rest = sim.model.particle_rest.numpy()[:n]
+            body = sim.model.particle_body.numpy()[:n]
+            for k, name in enumerate(sim.body_names):
+                sel = body == k
+                bodies.append((name, rest[sel], d[sel]))
+        self.begin_arrays(x[wall], d[wall], bodies)
+
+    def write(self, sim):
+        """Write the current state as the frame at the simulation's time."""
+        n = sim.particle_count
+        kind = sim.model.particle_kind.numpy()[:n]
+        sel = np.isin(kind, [KIND_NAMES[k] for k in self.kinds])
+        fields = {f: getattr(sim.state, FIELDS[f][0]).numpy()[:n][sel] for f in self.fields}
+        bs = sim.body_state() if sim.model.body_count else None
+        self.write_arrays(self.frame_of(sim.time), sim.state.particle_x.numpy()[:n][sel], sim.model.particle_id.numpy()[:n][sel],
+                          sim.model.particle_diameter.numpy()[:n][sel], sim.state.particle_v.numpy()[:n][sel], fields,
+                          None if bs is None else bs["position"], None if bs is None else bs["orientation"])
+
+    def resume(self, sim):
+        """Continue a stage after a restart: keep the frames up to the simulation's time."""
+        import glob
+
+        self.body_names = list(sim.body_names) if sim.model.body_count else []
+        if not os.path.exists(os.path.join(self.dir, "static.usdc")):
+            self.begin(sim)
+        now = self.frame_of(sim.time)
+        kept = []
+        for name in sorted(glob.glob(os.path.join(self.dir, "frame_*.usdc"))):
+            f = int(os.path.basename(name)[6:12])
+            if f <= now:
+                kept.append(f)
+            else:
+                os.remove(name)
+        self.frames = kept
+        if not kept:
+            self.write(sim)
+        else:
+            self._write_stage()
+
+    # ------------------------------------------------------------------ from arrays
+    def begin_arrays(self, boundary_x, boundary_d, bodies):
+        """bodies: [(name, rest offsets [N, 3], diameters [N])]."""
+        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
+        os.makedirs(self.dir, exist_ok=True)
+        self.body_names = [b[0] for b in bodies]
+        st = Usd.Stage.CreateNew(os.path.join(self.dir, "static.usdc"))
+        UsdGeom.Xform.Define(st, "/World")
+        if len(boundary_x):
+            pts = UsdGeom.Points.Define(st, "/World/Boundary")
+            pts.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(boundary_x, np.float32)))
+            pts.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(np.asarray(boundary_d, np.float32)))
+            pts.CreateDisplayColorPrimvar().Set(Vt.Vec3fArray([Gf.Vec3f(0.55, 0.55, 0.55)]))
+        UsdGeom.Scope.Define(st, "/World/Bodies")
+        for name, rest, d in bodies:
+            xf = UsdGeom.Xform.Define(st, f"/World/Bodies/{name}")
+            xf.AddTranslateOp()
+            xf.AddOrientOp()
+            pts = UsdGeom.Points.Define(st, f"/World/Bodies/{name}/particles")
+            pts.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(rest, np.float32)))
+            pts.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(np.asarray(d, np.float32)))
+            pts.CreateDisplayColorPrimvar().Set(Vt.Vec3fArray([Gf.Vec3f(0.55, 0.35, 0.2)]))
+        water = UsdGeom.Points.Define(st, "/World/Water")
+        water.CreateDisplayColorPrimvar().Set(Vt.Vec3fArray([Gf.Vec3f(0.2, 0.45, 0.9)]))
+        pv = UsdGeom.PrimvarsAPI(water.GetPrim())
+        for fld in self.fields:  # declared here: value clips give values, not attributes
+            pv.CreatePrimvar(fld, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
+        st.GetRootLayer().Save()
+
+    def write_arrays(self, frame, x, ids, widths, velocities, fields, body_position=None, body_orientation=None):
+        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
+        if self.frames and frame <= self.frames[-1]:
+            raise ValueError(f"frame {frame} is not after the last frame written ({self.frames[-1]})")
+        name = os.path.join(self.dir, f"frame_{frame:06d}.usdc")
+        tmp = os.path.join(self.dir, f".tmp_frame_{frame:06d}.usdc")
+        st = Usd.Stage.CreateNew(tmp)
+        t = Usd.TimeCode(frame)
+        pts = UsdGeom.Points.Define(st, "/World/Water")
+        pts.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(x, np.float32)), t)
+        pts.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(np.asarray(ids, np.int64)), t)
+        pts.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(np.asarray(widths, np.float32)), t)
+        pts.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(velocities, np.float32)), t)
+        pv = UsdGeom.PrimvarsAPI(pts.GetPrim())
+        for fld, values in fields.items():
+            pv.CreatePrimvar(fld, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex).Set(
+                Vt.FloatArray.FromNumpy(np.asarray(values, np.float32)), t)
+        if body_position is not None:
+            for k, bname in enumerate(self.body_names):
+                prim = st.DefinePrim(f"/World/Bodies/{bname}", "Xform")
+                p = body_position[k]
+                q = body_orientation[k]  # x, y, z, w
+                prim.CreateAttribute("xformOp:translate", Sdf.ValueTypeNames.Double3).Set(Gf.Vec3d(*map(float, p)), t)
+                prim.CreateAttribute("xformOp:orient", Sdf.ValueTypeNames.Quatf).Set(Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2])), t)
+        st.GetRootLayer().Save()
+        del st
+        os.replace(tmp, name)
+        self.frames.append(frame)
+        if len(self.frames) == 1:
+            manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([Sdf.Layer.FindOrOpen(name)], "/World")
+            manifest.Export(os.path.join(self.dir, "manifest.usda"))
+        self._write_stage()
+
+    def _write_stage(self):
+        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
+        tmp = self.path + ".tmp" + os.path.splitext(self.path)[1]
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        layer = Sdf.Layer.CreateNew(tmp)
+        st = Usd.Stage.Open(layer)
+        rel = os.path.basename(self.dir)
+        layer.subLayerPaths.append(f"./{rel}/static.usdc")
+        st.SetMetadata("metersPerUnit", 1.0)
+        UsdGeom.SetStageUpAxis(st, UsdGeom.Tokens.z)
+        st.SetTimeCodesPerSecond(self.fps)
+        st.SetFramesPerSecond(self.fps)
+        st.SetStartTimeCode(self.frames[0])
+        st.SetEndTimeCode(self.frames[-1])
+        world = st.OverridePrim("/World")
+        st.SetDefaultPrim(world)
+        clips = Usd.ClipsAPI(world)
+        clips.SetClipAssetPaths(Sdf.AssetPathArray([f"./{rel}/frame_{f:06d}.usdc" for f in self.frames]))
+        clips.SetClipPrimPath("/World")
+        clips.SetClipManifestAssetPath(Sdf.AssetPath(f"./{rel}/manifest.usda"))
+        clips.SetClipActive(Vt.Vec2dArray([Gf.Vec2d(f, k) for k, f in enumerate(self.frames)]))
+        clips.SetClipTimes(Vt.Vec2dArray([Gf.Vec2d(f, f) for f in self.frames]))
+        layer.Save()
+        del st, layer
+        os.replace(tmp, self.path)
