@@ -126,3 +126,18 @@ def test_export_usd_bad_input(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert main(["run", "dam_break", "--device", "cpu", "--out", str(tmp_path), "--duration", "0.005", "--quiet", "--fps", "7"] + DAM) == 2
     assert "whole number of output intervals" in capsys.readouterr().err
+
+
+def test_usd_kinds_and_fields_options(tmp_path, capsys):
+    out = str(tmp_path)
+    assert main(["run", "dam_break", "--device", "cpu", "--out", out, "--duration", "0.005", "--quiet", "--usd-fields", "pressure,number_density",
+                 "--usd-kinds", "fluid,wall"] + DAM) == 0
+    st = Usd.Stage.Open(os.path.join(out, "dam_break.usdc"))
+    water = UsdGeom.Points(st.GetPrimAtPath("/World/Water"))
+    pv = UsdGeom.PrimvarsAPI(water.GetPrim())
+    n = len(water.GetPointsAttr().Get(0))
+    assert len(pv.GetPrimvar("number_density").Get(0)) == n and len(pv.GetPrimvar("pressure").Get(0)) == n
+    with h5py.File(os.path.join(out, "dam_break.h5")) as f:
+        assert n == f.attrs["particles_fluid"] + f.attrs["particles_wall"]
+    assert main(["run", "dam_break", "--device", "cpu", "--out", out, "--quiet", "--usd-kinds", "steam"] + DAM) == 2
+    assert "--usd-kinds" in capsys.readouterr().err

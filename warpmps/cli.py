@@ -33,6 +33,9 @@ def _parser():
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--no-usd", action="store_true", help="do not write DIR/CASE.usdc")
     r.add_argument("--fps", type=float, default=None, help="USD frame rate (default: the largest rate <= 50 that the output interval divides)")
+    r.add_argument("--usd-kinds", default="fluid", metavar="K1,K2", help="particle kinds shown as USD water points (default: fluid)")
+    r.add_argument("--usd-fields", default="pressure", metavar="F1,F2",
+                   help="per-particle fields as USD primvars: pressure, number_density, or none (default: pressure)")
     r.add_argument("--frames", action="store_true", help="also write particle frames to DIR/CASE.frames.h5")
     r.add_argument("--restart", default=None, metavar="FILE", help="continue the run from the checkpoint in FILE (a CASE.h5)")
     r.add_argument("--checkpoint-interval", type=float, default=None, metavar="S",
@@ -143,6 +146,17 @@ def main(argv=None):
                 raise ConfigError(f"--device = {args.device!r}: no CUDA device is available here; allowed: cpu")
         _check_out_dir(args.out)
         fps, per_frame = frame_step(case.run.output_interval, args.fps)
+        from .io.usd import FIELDS
+        from .model import KIND_NAMES
+
+        usd_kinds = tuple(k.strip() for k in args.usd_kinds.split(",") if k.strip())
+        usd_fields = () if args.usd_fields.strip() == "none" else tuple(k.strip() for k in args.usd_fields.split(",") if k.strip())
+        for k in usd_kinds:
+            if k not in KIND_NAMES:
+                raise ConfigError(f"--usd-kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
+        for k in usd_fields:
+            if k not in FIELDS:
+                raise ConfigError(f"--usd-fields: {k!r} is not exportable; allowed: {', '.join(FIELDS)} or none")
         if args.checkpoint_interval is not None and not (args.checkpoint_interval > 0 and math.isfinite(args.checkpoint_interval)):
             raise ConfigError(f"--checkpoint-interval = {args.checkpoint_interval!r} must be > 0 (s)")
         if args.restart is not None and not os.path.exists(args.restart):
@@ -169,7 +183,7 @@ def main(argv=None):
     if not args.no_usd:
         from .io.usd import UsdWriter
 
-        usd = UsdWriter(os.path.join(args.out, f"{case.name}.usdc"), fps, kinds=("fluid",))
+        usd = UsdWriter(os.path.join(args.out, f"{case.name}.usdc"), fps, kinds=usd_kinds, fields=usd_fields)
         if args.restart is not None:
             usd.resume(sim)
         else:
