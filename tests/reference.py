@@ -297,3 +297,22 @@ def corrector(x_star, v_star, kind, a_p, *, dt):
     xn = np.where(moving, x + dt * dt * a, x)
     amag = np.abs(a).max(1)
     return xn, vn, np.abs(x).max(1) + dt * dt * amag, np.abs(v).max(1) + dt * amag
+
+
+def body_pressure(x, d, kind, p, re_ratio):
+    """Body particles (kind rigid): p_i = sum_j w(r_ij, r_ei) p_j / sum_j w over water j within r_ei,
+    0 with none; every other particle keeps its p. Returns (p_out, scale = max |p_j| in range)."""
+    kind = np.asarray(kind)
+    d = np.asarray(d, np.float64)
+    p = np.asarray(p, np.float64)
+    _, r = pairs(x)
+    re = re_ratio * d
+    w = np.where((kind == "fluid")[None, :], weight(r, re[:, None]), 0.0)
+    np.fill_diagonal(w, 0.0)
+    sw = w.sum(1)
+    out = p.copy()
+    rigid = kind == "rigid"
+    mean = np.where(sw > 0, (w * p[None, :]).sum(1) / np.where(sw > 0, sw, 1.0), 0.0)
+    out[rigid] = mean[rigid]
+    scale = np.where(w > 0, np.abs(p)[None, :], 0.0).max(1)
+    return out, scale

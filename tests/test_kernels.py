@@ -506,3 +506,21 @@ def test_commit_and_clock(device, tripped):
     clock([1.0e-3, 2.5e-3], t_out)
     if not tripped:
         assert float(time.numpy()[0]) == 0.1285 and int(step.numpy()[0]) == 9
+
+
+# ============================================================================= body pressure
+def test_body_pressure(device):
+    cfg = SolverConfig(sound_speed=C)
+    cloud = make_cloud(131, thresholds=lambda c: [cfg.re_ratio * c.d[:, None]])
+    s = setup(cloud, device, cfg)
+    p = random_pressure(cloud, np.random.default_rng(9))
+    pw = wp.array(padded(p, s.cap, SENTINEL), dtype=float, device=device)
+    ops.launch_body_pressure(s.model, s.grid, s.state.particle_count, s.x, pw)
+    want, scale = ref.body_pressure(cloud.x, cloud.d, cloud.kind, p, cfg.re_ratio)
+    rigid = cloud.kind == "rigid"
+    assert np.count_nonzero(want[rigid] != 0) >= 5  # some rigid particles have water in range
+    got = pw.numpy()[: s.n].astype(np.float64)
+    assert np.array_equal(got[~rigid], p[~rigid].astype(np.float32))  # only body particles are written
+    # a weighted mean of float32 values: 1e-5 of the largest pressure in range (few terms)
+    assert np.all(np.abs(got[rigid] - want[rigid]) <= 1e-5 * np.maximum(scale[rigid], 1e-30))
+    assert_untouched(pw, s.n, "body_pressure")
