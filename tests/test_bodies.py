@@ -347,3 +347,12 @@ def test_reorder_keeps_bodies(device):
         if interval:
             assert sim.solver.reorders > 0
     assert np.max(np.abs(ends[0] - ends[1])) <= 1e-4
+
+
+def test_unstable_contact_stiffness_is_rejected():
+    """A contact spring too stiff for the time step is refused before any work, naming the bound."""
+    from warpmps.config import ConfigError
+
+    with pytest.raises(ConfigError, match="contact_stiffness = 100 is above the stable bound"):
+        warpmps.Simulation("friction_slide", device="cpu", length=2.0, width=1.0, contact_stiffness=100.0)
+    warpmps.Simulation("friction_slide", device="cpu", length=2.0, width=1.0, contact_stiffness=10.0)  # within the bound (~28)

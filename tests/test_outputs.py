@@ -111,14 +111,51 @@ def test_killed_run_leaves_readable_files(tmp_path):
         assert len(f["series/time"]) >= 2 and "checkpoint" in f
 
 
-def test_cli_restart_continues(tmp_path):
+def test_cli_restart_continues(tmp_path, capsys):
+    """A run killed mid-way, restarted from its last checkpoint: the USD stage keeps its frame rate
+    and frames, the frames file (left flagged open by the kill) is rebuilt, the series continue."""
     out = str(tmp_path)
-    base = ["run", "dam_break", "--device", "cpu", "--out", out, "--quiet", "--no-usd"] + DAM
-    assert main(base + ["--duration", "0.01"]) == 0
-    assert main(base + ["--duration", "0.02", "--restart", os.path.join(out, "dam_break.h5")]) == 0
-    with h5py.File(os.path.join(out, "dam_break.h5")) as f:
+    cmd = [sys.executable, "-m", "warpmps", "run", "dam_break", "--device", "cpu", "--out", out, "--duration", "5", "--frames", "--fps", "400",
+           "--checkpoint-interval", "0.005", "--quiet"] + DAM
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    run_file = os.path.join(out, "dam_break.h5")
+    deadline = time.time() + 240
+    try:
+        while time.time() < deadline:
+            if os.path.exists(run_file):
+                try:
+                    with h5py.File(run_file) as f:
+                        if f["checkpoint"].attrs["time"] >= 0.01 - 1e-9:
+                            break
+                except OSError:
+                    pass
+            assert proc.poll() is None
+            time.sleep(0.2)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    with h5py.File(run_file) as f:
+        t0 = f["checkpoint"].attrs["time"]
+        assert f.attrs["status"] == "running"
+    assert main(["run", "--restart", run_file, "--duration", "0.02", "--out", out, "--frames", "--quiet", "--device", "cpu"]) == 0
+    with h5py.File(run_file) as f:
         t = f["series/time"][...]
-        assert t[-1] == pytest.approx(0.02) and len(t) == 9 and np.all(np.diff(t) > 0)
+        assert t[-1] == pytest.approx(0.02) and len(t) == 9 and np.all(np.diff(t) > 0) and f.attrs["status"] == "completed"
+    st = Usd.Stage.Open(os.path.join(out, "dam_break.usdc"))
+    assert st.GetTimeCodesPerSecond() == 400
+    assert UsdGeom.Points(st.GetPrimAtPath("/World/Water")).GetPointsAttr().GetTimeSamples() == list(range(9))
+    times = [fr[0] for fr in read_frames(os.path.join(out, "dam_break.frames.h5"))]
+    np.testing.assert_allclose(times, np.arange(9) * 0.0025, atol=1e-12)
+    assert t0 >= 0.01 - 1e-9
+    # refused before any work: a different frame rate, changed parameters, nothing left to run
+    assert main(["run", "--restart", run_file, "--duration", "0.03", "--out", out, "--fps", "50", "--quiet"]) == 2
+    assert "frames per second" in capsys.readouterr().err
+    assert main(["run", "--restart", run_file, "--duration", "0.03", "--out", out, "--set", "beta=0.9", "--quiet"]) == 2
+    assert "cannot change a restarted run" in capsys.readouterr().err
+    assert main(["run", "--restart", run_file, "--duration", "0.02", "--out", out, "--quiet", "--device", "cpu"]) == 2
+    assert "already at" in capsys.readouterr().err
+    assert main(["run", "log_drop", "--restart", run_file, "--out", out, "--quiet"]) == 2
+    assert "holds a 'dam_break' run" in capsys.readouterr().err
 
 
 def test_export_usd_bad_input(tmp_path, capsys):

@@ -15,6 +15,8 @@ import os
 import sys
 import tempfile
 
+import numpy as np
+
 from . import scenes
 from .config import ConfigError
 
@@ -24,7 +26,7 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("cases", help="list the built-in cases")
     r = sub.add_parser("run", help="run a case and write DIR/CASE.h5")
-    r.add_argument("case", nargs="?", default=scenes.DEFAULT_CASE, help=f"a built-in case (default: {scenes.DEFAULT_CASE})")
+    r.add_argument("case", nargs="?", default=None, help=f"a built-in case (default: {scenes.DEFAULT_CASE}, or the case of --restart)")
     r.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
     r.add_argument("--out", default="out", help="output directory (default: ./out)")
     r.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the case's)")
@@ -44,6 +46,7 @@ def _parser():
     e.add_argument("run", help="a run file CASE.h5 written with --frames")
     e.add_argument("--out", default=None, help="the USD file (default: beside the run file, CASE.usdc)")
     e.add_argument("--fps", type=float, default=None, help="frame rate (default: from the frame times)")
+    e.add_argument("--usd-kinds", default="fluid", metavar="K1,K2", help="particle kinds shown as water points (default: fluid)")
     return p
 
 
@@ -70,6 +73,13 @@ def export_usd(args):
 
     if not os.path.exists(args.run):
         return _fail(f"run file {args.run!r} does not exist")
+    if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
+        return _fail(f"--fps = {args.fps!r} must be > 0")
+    kinds = tuple(k.strip() for k in args.usd_kinds.split(",") if k.strip())
+    for k in kinds:
+        if k not in KIND_NAMES:
+            return _fail(f"--usd-kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
+    codes = [KIND_NAMES[k] for k in kinds]
     stem, _ = os.path.splitext(args.run)
     frames_path = stem + ".frames.h5"
     if not os.path.exists(frames_path):
@@ -91,10 +101,12 @@ def export_usd(args):
         return _fail(f"{frames_path} holds no frame")
     fps = args.fps or (1.0 / (times[1] - times[0]) if len(times) > 1 else 1.0)
     out = args.out or stem + ".usdc"
-    w = UsdWriter(out, fps, kinds=tuple(KIND_NAMES))
+    w = UsdWriter(out, fps, kinds=kinds)
     w.begin_arrays(x[wall], d[wall], [(nm, rest[body == k], d[body == k]) for k, nm in enumerate(names)])
     for t, rows, bp, bo in read_frames(frames_path):
-        w.write_arrays(w.frame_of(t), rows["position"], rows["id"], rows["diameter"], rows["velocity"], {"pressure": rows["pressure"]}, bp, bo)
+        sel = np.isin(rows["kind"], codes)
+        w.write_arrays(w.frame_of(t), rows["position"][sel], rows["id"][sel], rows["diameter"][sel], rows["velocity"][sel],
+                       {"pressure": rows["pressure"][sel]}, bp, bo)
     print(f"warpmps: wrote {len(times)} frames to {out}", file=sys.stderr)
     return 0
 
@@ -133,9 +145,40 @@ def main(argv=None):
             overrides[k.strip()] = v.strip()
         if args.d0 is not None:
             overrides["d0"] = str(args.d0)
-        if args.duration is not None:
-            overrides["duration"] = str(args.duration)
-        case = scenes.make_case(args.case, overrides, strings=True)
+        saved = {}
+        if args.restart is not None:
+            if not os.path.exists(args.restart):
+                raise ConfigError(f"--restart = {args.restart!r} does not exist")
+            if overrides:
+                raise ConfigError("--set and --d0 cannot change a restarted run: it continues with the configuration in its file")
+            import h5py
+
+            try:
+                with h5py.File(args.restart, "r") as f:
+                    if "checkpoint" not in f:
+                        raise ConfigError(f"--restart = {args.restart!r} holds no checkpoint")
+                    saved = {k: f.attrs[k] for k in ("case", "usd_fps", "usd_frame_every", "usd_kinds", "usd_fields") if k in f.attrs}
+                    from .io.checkpoint import case_from_file
+
+                    case = case_from_file(f)
+            except OSError as e:
+                raise ConfigError(f"--restart = {args.restart!r} cannot be read ({e})") from None
+            if args.case is not None and args.case != case.name:
+                raise ConfigError(f"--restart {args.restart} holds a {case.name!r} run, not {args.case!r}")
+            total = case.run.duration if args.duration is None else float(args.duration)
+            if not (math.isfinite(total) and total > 0):
+                raise ConfigError(f"--duration = {args.duration!r} must be > 0 (s)")
+            if "usd_fps" in saved:
+                if args.fps is not None and abs(args.fps - float(saved["usd_fps"])) > 1e-9 * args.fps:
+                    raise ConfigError(f"--fps = {args.fps:g}: the restarted run's USD stage has {float(saved['usd_fps']):g} frames per second")
+                args.fps = float(saved["usd_fps"])
+                args.usd_kinds = str(saved.get("usd_kinds", args.usd_kinds))
+                args.usd_fields = str(saved.get("usd_fields", args.usd_fields))
+        else:
+            if args.duration is not None:
+                overrides["duration"] = str(args.duration)
+            case = scenes.make_case(args.case or scenes.DEFAULT_CASE, overrides, strings=True)
+            total = case.run.duration
         if args.device not in (None, "cpu", "cuda") and not str(args.device).startswith("cuda:"):
             raise ConfigError(f"--device = {args.device!r}: allowed 'cpu' or 'cuda'")
         if args.device is not None and args.device.startswith("cuda"):
@@ -150,7 +193,7 @@ def main(argv=None):
         from .model import KIND_NAMES
 
         usd_kinds = tuple(k.strip() for k in args.usd_kinds.split(",") if k.strip())
-        usd_fields = () if args.usd_fields.strip() == "none" else tuple(k.strip() for k in args.usd_fields.split(",") if k.strip())
+        usd_fields = () if args.usd_fields.strip() in ("none", "") else tuple(k.strip() for k in args.usd_fields.split(",") if k.strip())
         for k in usd_kinds:
             if k not in KIND_NAMES:
                 raise ConfigError(f"--usd-kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
@@ -159,8 +202,6 @@ def main(argv=None):
                 raise ConfigError(f"--usd-fields: {k!r} is not exportable; allowed: {', '.join(FIELDS)} or none")
         if args.checkpoint_interval is not None and not (args.checkpoint_interval > 0 and math.isfinite(args.checkpoint_interval)):
             raise ConfigError(f"--checkpoint-interval = {args.checkpoint_interval!r} must be > 0 (s)")
-        if args.restart is not None and not os.path.exists(args.restart):
-            raise ConfigError(f"--restart = {args.restart!r} does not exist")
     except ConfigError as e:
         return _fail(str(e))
 
@@ -168,58 +209,57 @@ def main(argv=None):
     from .solver import GuardTrip
 
     try:
-        if args.restart is not None:
-            sim = Simulation.restart(args.restart, device=args.device)
-            if sim.case.name != case.name:
-                return _fail(f"--restart {args.restart} holds a {sim.case.name!r} run, not {case.name!r}")
-        else:
-            sim = Simulation(case, device=args.device)
+        sim = Simulation.restart(args.restart, device=args.device) if args.restart is not None else Simulation(case, device=args.device)
     except (ValueError, ConfigError, OSError) as e:
         return _fail(str(e))
-    total = case.run.duration if (args.restart is None or args.duration is not None) else sim.case.run.duration
-    case = sim.case
     path = os.path.join(args.out, f"{case.name}.h5")
+    if args.restart is not None and sim.solver.reached(sim.time, total):
+        return _fail(f"--restart: the run is already at t = {sim.time:g} s, at or past --duration = {total:g} s; give a longer --duration")
+    sim.attrs.update({"usd_fps": fps, "usd_frame_every": per_frame, "usd_kinds": ",".join(usd_kinds), "usd_fields": ",".join(usd_fields)})
     usd = frames = None
-    if not args.no_usd:
-        from .io.usd import UsdWriter
+    try:
+        if not args.no_usd:
+            from .io.usd import UsdWriter
 
-        usd = UsdWriter(os.path.join(args.out, f"{case.name}.usdc"), fps, kinds=usd_kinds, fields=usd_fields)
-        if args.restart is not None:
-            usd.resume(sim)
-        else:
-            usd.begin(sim)
-            usd.write(sim)
-    if args.frames:
-        from .io.frames import FrameWriter
+            usd = UsdWriter(os.path.join(args.out, f"{case.name}.usdc"), fps, kinds=usd_kinds, fields=usd_fields)
+            if args.restart is not None:
+                usd.resume(sim)
+            else:
+                usd.begin(sim)
+                usd.write(sim)
+        if args.frames:
+            from .io.frames import FrameWriter
 
-        frames = FrameWriter(os.path.join(args.out, f"{case.name}.frames.h5"))
-        if args.restart is not None:
-            frames.resume(sim.time)
-        else:
-            frames.write(sim)
-    every = args.checkpoint_interval or total / 10.0
-    last_checkpoint = [sim.time]
+            frames = FrameWriter(os.path.join(args.out, f"{case.name}.frames.h5"))
+            if args.restart is not None:
+                frames.resume(sim.time)
+            else:
+                frames.write(sim)
+        every = args.checkpoint_interval or total / 10.0
+        last_checkpoint = [sim.time]
+        last_frame = [sim.output_index]
 
-    last_frame = [sim.output_index]
+        def on_output(s):
+            at_output_time = abs(s.time - s.output_index * case.run.output_interval) <= 1e-9 * max(1.0, s.time)
+            if at_output_time and s.output_index % per_frame == 0 and s.output_index != last_frame[0]:
+                last_frame[0] = s.output_index
+                if usd is not None:
+                    usd.write(s)
+                if frames is not None:
+                    frames.write(s)
+            if s.time >= last_checkpoint[0] + every - 1e-12:
+                s.write(path, status="running")
+                last_checkpoint[0] = s.time
 
-    def on_output(s):
-        at_output_time = abs(s.time - s.output_index * case.run.output_interval) <= 1e-9 * max(1.0, s.time)
-        if at_output_time and s.output_index % per_frame == 0 and s.output_index != last_frame[0]:
-            last_frame[0] = s.output_index
-            if usd is not None:
-                usd.write(s)
-            if frames is not None:
-                frames.write(s)
-        if s.time >= last_checkpoint[0] + every - 1e-12:
-            s.write(path)
-            last_checkpoint[0] = s.time
-    if not args.quiet:
-        print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count} particles, d0 = {sim.model.d0:g} m, "
-              f"c = {sim.model.sound_speed:.4g} m/s, {case.run.duration:g} s", file=sys.stderr)
-    trip = sim.run(max(total - sim.time, 1e-9) if args.restart else None, progress=not args.quiet, raise_on_trip=False,
-                   on_output=on_output)
-    if frames is not None:
-        frames.close()
+        if not args.quiet:
+            print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count} particles, d0 = {sim.model.d0:g} m, "
+                  f"c = {sim.model.sound_speed:.4g} m/s, to t = {total:g} s", file=sys.stderr)
+        trip = sim.run(total - sim.time, progress=not args.quiet, raise_on_trip=False, on_output=on_output)
+    except (OSError, ValueError) as e:
+        return _fail(f"the run stopped at t = {sim.time:g} s: {e}; {path} holds the last checkpoint", code=4)
+    finally:
+        if frames is not None:
+            frames.close()
     try:
         sim.write(path)
     except (OSError, ValueError) as e:

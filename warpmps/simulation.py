@@ -212,8 +212,8 @@ class Simulation:
         return sim
 
     # ------------------------------------------------------------------ output
-    def write(self, path, checkpoint=True):
+    def write(self, path, checkpoint=True, status=None):
         """Write the HDF5 run file (atomically: written beside, then renamed)."""
         from .io.hdf5 import write_run
 
-        write_run(self, path, checkpoint=checkpoint)
+        write_run(self, path, checkpoint=checkpoint, status=status)

@@ -119,6 +119,8 @@ class Solver:
         ts.nu = cfg.nu
         self.ts_params = ts
 
+        if model.body_count:
+            self._check_contact_stiffness()
         self._stages = self._build_stages(list(extra_stages))
         self._graphs = {}
         self._steps_since_reorder = 0
@@ -167,6 +169,25 @@ class Solver:
                 st.append(stage)
         st.append(Stage("commit", self._commit, [integration, rigid] if m.body_count else [integration]))
         return st
+
+    def _check_contact_stiffness(self):
+        """A contact of stiffness k_n = k rho0 c^2 gamma pi d on a particle of mass rho_b d^3 is a
+        spring of omega = (c / d) sqrt(k gamma pi rho0 / rho_b); the step is stable for omega dt < sqrt 2.
+        With dt <= C d / c (C = courant_sound, or dt c / d for a fixed dt) this needs
+        C sqrt(k gamma pi rho0 / rho_b) <= 1 (a margin under sqrt 2, for deeper overlaps)."""
+        from .config import ConfigError
+        from .model import KIND_NAMES
+
+        m, cfg = self.model, self.config
+        n = m.initial_count
+        kind = m.particle_kind.numpy()[:n]
+        rho = m.particle_density.numpy()[:n][np.isin(kind, [KIND_NAMES["rigid"], KIND_NAMES["small_rigid"]])]
+        rho_min = float(rho.min())
+        c_num = cfg.dt * m.sound_speed / m.d0 if cfg.dt_mode == "fixed" else cfg.courant_sound
+        k_max = rho_min / (c_num**2 * cfg.friction_gamma * math.pi * cfg.rho0)
+        if cfg.contact_stiffness > k_max:
+            raise ConfigError(f"contact_stiffness = {cfg.contact_stiffness:g} is above the stable bound for the lightest body "
+                              f"(density {rho_min:g} kg/m^3) at a time-step number {c_num:g}: allowed (0, {k_max:.4g}]")
 
     def _rigid_stages(self):
         m, s, cfg = self.model, self.state, self.config

@@ -7,8 +7,9 @@ particle datasets, so the count may change between frames), ``/frames/position``
 ``/frames/kind`` [P] (kind codes, names in the ``kinds`` attribute), ``/frames/pressure`` [P] (Pa),
 and ``/frames/body_position`` [F, K, 3], ``/frames/body_orientation`` [F, K, 4] (x, y, z, w).
 The file is written in HDF5's single-writer/multiple-reader mode and flushed after every frame,
-so a run that is killed leaves a file that opens and holds every whole frame (``offset`` and
-``time`` are extended last).
+so a run that is killed leaves a file that SWMR readers (``h5py.File(path, "r", swmr=True)``, as
+:func:`read_frames` does) open, holding every whole frame (``offset`` and ``time`` are extended
+last). A restart rebuilds the file from such a read.
 """
 
 from __future__ import annotations
@@ -54,46 +55,57 @@ class FrameWriter:
         bs = sim.body_state() if sim.model.body_count else None
         if self.f is None:
             self._create(sim.model.body_count)
-        g = self.f["frames"]
         rows = {"position": sim.state.particle_x.numpy()[:n][sel], "velocity": sim.state.particle_v.numpy()[:n][sel],
                 "id": sim.model.particle_id.numpy()[:n][sel], "diameter": sim.model.particle_diameter.numpy()[:n][sel],
                 "kind": kind[sel].astype(np.int8), "pressure": sim.state.particle_p.numpy()[:n][sel]}
+        self._append(sim.time, rows, None if bs is None else bs["position"], None if bs is None else bs["orientation"])
+
+    def _append(self, time_, rows, body_position, body_orientation):
+        g = self.f["frames"]
         start = int(g["offset"][-1])
-        end = start + int(sel.sum())
+        end = start + len(rows["position"])
         for name, data in rows.items():
             ds = g[name]
             ds.resize(end, axis=0)
             ds[start:end] = data
-        if bs is not None:
-            for name, key in (("body_position", "position"), ("body_orientation", "orientation")):
+        if body_position is not None:
+            for name, val in (("body_position", body_position), ("body_orientation", body_orientation)):
                 ds = g[name]
                 ds.resize(ds.shape[0] + 1, axis=0)
-                ds[-1] = bs[key]
+                ds[-1] = val
         ds = g["time"]
         ds.resize(ds.shape[0] + 1, axis=0)
-        ds[-1] = sim.time
+        ds[-1] = time_
         ds = g["offset"]
         ds.resize(ds.shape[0] + 1, axis=0)
         ds[-1] = end
         self.f.flush()
 
     def resume(self, t):
-        """Reopen after a restart, keeping the frames at times <= t (s)."""
+        """Continue after a restart, keeping the frames at times <= t (s). The file is rebuilt from
+        a read-only (SWMR) read, because a writer that was killed leaves it flagged as open."""
         if not os.path.exists(self.path):
             return
-        f = h5py.File(self.path, "a", libver="latest")
-        g = f["frames"]
-        keep = int(np.searchsorted(g["time"][...], t + 1e-9 * max(1.0, abs(t)), side="right"))
-        end = int(g["offset"][keep])
-        g["time"].resize(keep, axis=0)
-        g["offset"].resize(keep + 1, axis=0)
-        for name in ("position", "velocity", "id", "diameter", "kind", "pressure"):
-            g[name].resize(end, axis=0)
-        for name in ("body_position", "body_orientation"):
-            if name in g:
-                g[name].resize(keep, axis=0)
-        f.swmr_mode = True
-        self.f = f
+        kept = [fr for fr in read_frames(self.path) if fr[0] <= t + 1e-9 * max(1.0, abs(t))]
+        final = self.path
+        self.path = final + ".tmp"
+        try:
+            for time_, rows, bp, bo in kept:
+                if self.f is None:
+                    self._create(0 if bp is None else len(bp))
+                self._append(time_, rows, bp, bo)
+            if self.f is not None:
+                self.f.close()
+                self.f = None
+                os.replace(self.path, final)
+        finally:
+            if os.path.exists(self.path):
+                os.remove(self.path)
+            self.path = final
+        if kept:
+            f = h5py.File(self.path, "a", libver="latest")
+            f.swmr_mode = True
+            self.f = f
 
     def close(self):
         if self.f is not None:

@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 
-def write_run(sim, path, checkpoint=True):
+def write_run(sim, path, checkpoint=True, status=None):
     from .. import __version__
 
     path = os.fspath(path)
@@ -37,7 +37,7 @@ def write_run(sim, path, checkpoint=True):
             f.attrs["sound_speed"] = sim.model.sound_speed
             f.attrs["n0"] = sim.model.n0
             f.attrs["stages"] = json.dumps(sim.stages)
-            f.attrs["status"] = "stopped" if sim.stopped is not None else "completed"
+            f.attrs["status"] = "stopped" if sim.stopped is not None else (status or "completed")
             if sim.stopped is not None:
                 f.attrs["stop_reason"] = str(sim.stopped)
             for key, val in sim.attrs.items():

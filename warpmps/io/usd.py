@@ -112,6 +112,7 @@ class UsdWriter:
         if not kept:
             self.write(sim)
         else:
+            self._write_manifest(os.path.join(self.dir, f"frame_{kept[-1]:06d}.usdc"))
             self._write_stage()
 
     # ------------------------------------------------------------------ from arrays
@@ -171,10 +172,16 @@ class UsdWriter:
         del st
         os.replace(tmp, name)
         self.frames.append(frame)
-        if len(self.frames) == 1:
-            manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([Sdf.Layer.FindOrOpen(name)], "/World")
-            manifest.Export(os.path.join(self.dir, "manifest.usda"))
+        if len(self.frames) == 1 or not os.path.exists(os.path.join(self.dir, "manifest.usda")):
+            self._write_manifest(name)
         self._write_stage()
+
+    def _write_manifest(self, frame_layer):
+        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
+        manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([Sdf.Layer.FindOrOpen(frame_layer)], "/World")
+        tmp = os.path.join(self.dir, ".tmp_manifest.usda")
+        manifest.Export(tmp)
+        os.replace(tmp, os.path.join(self.dir, "manifest.usda"))
 
     def _write_stage(self):
         Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
