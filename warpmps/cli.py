@@ -14,6 +14,7 @@ import math
 import os
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -238,23 +239,37 @@ def main(argv=None):
         every = args.checkpoint_interval or total / 10.0
         last_checkpoint = [sim.time]
         last_frame = [sim.output_index]
+        # Frames are copied from the device at the output time, then written by one background
+        # thread, in order, while the next steps run: the step waits only for the copy.
+        writer = ThreadPoolExecutor(max_workers=1)
+        pending = []
+
+        def settle(block=False):
+            while pending and (block or pending[0].done()):
+                pending.pop(0).result()  # re-raises a failed write
 
         def on_output(s):
+            settle()
             at_output_time = abs(s.time - s.output_index * case.run.output_interval) <= 1e-9 * max(1.0, s.time)
             if at_output_time and s.output_index % per_frame == 0 and s.output_index != last_frame[0]:
                 last_frame[0] = s.output_index
                 if usd is not None:
-                    usd.write(s)
+                    pending.append(writer.submit(usd.write_arrays, *usd.snapshot(s)))
                 if frames is not None:
-                    frames.write(s)
+                    pending.append(writer.submit(frames.write_snapshot, frames.snapshot(s)))
             if s.time >= last_checkpoint[0] + every - 1e-12:
+                settle(block=True)  # the run file never points past frames that are not on disk
                 s.write(path, status="running")
                 last_checkpoint[0] = s.time
 
         if not args.quiet:
             print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count} particles, d0 = {sim.model.d0:g} m, "
                   f"c = {sim.model.sound_speed:.4g} m/s, to t = {total:g} s", file=sys.stderr)
-        trip = sim.run(total - sim.time, progress=not args.quiet, raise_on_trip=False, on_output=on_output)
+        try:
+            trip = sim.run(total - sim.time, progress=not args.quiet, raise_on_trip=False, on_output=on_output)
+            settle(block=True)
+        finally:
+            writer.shutdown(wait=True)
     except (OSError, ValueError) as e:
         return _fail(f"the run stopped at t = {sim.time:g} s: {e}; {path} holds the last checkpoint", code=4)
     finally:

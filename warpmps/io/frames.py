@@ -49,16 +49,24 @@ class FrameWriter:
         self.f = f
 
     def write(self, sim):
+        self.write_snapshot(self.snapshot(sim))
+
+    def snapshot(self, sim):
+        """Copy one frame from the device: (time, rows, body positions, body orientations, body count)."""
         n = sim.particle_count
         kind = sim.model.particle_kind.numpy()[:n]
         sel = np.ones(n, bool) if self.kinds is None else np.isin(kind, self.kinds)
         bs = sim.body_state() if sim.model.body_count else None
-        if self.f is None:
-            self._create(sim.model.body_count)
         rows = {"position": sim.state.particle_x.numpy()[:n][sel], "velocity": sim.state.particle_v.numpy()[:n][sel],
                 "id": sim.model.particle_id.numpy()[:n][sel], "diameter": sim.model.particle_diameter.numpy()[:n][sel],
                 "kind": kind[sel].astype(np.int8), "pressure": sim.state.particle_p.numpy()[:n][sel]}
-        self._append(sim.time, rows, None if bs is None else bs["position"], None if bs is None else bs["orientation"])
+        return (sim.time, rows, None if bs is None else bs["position"], None if bs is None else bs["orientation"], sim.model.body_count)
+
+    def write_snapshot(self, snap):
+        time_, rows, bp, bo, n_bodies = snap
+        if self.f is None:
+            self._create(n_bodies)
+        self._append(time_, rows, bp, bo)
 
     def _append(self, time_, rows, body_position, body_orientation):
         g = self.f["frames"]

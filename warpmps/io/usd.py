@@ -17,7 +17,8 @@ Layout of ``CASE.usdc`` (the stage a viewer opens):
 Long runs: every frame is its own small layer ``CASE.usd_frames/frame_NNNNNN.usdc``, stitched into
 the stage as USD value clips, and ``CASE.usdc`` is rewritten (atomically: written beside, then
 renamed) after each frame, so memory does not grow with the run and a killed run leaves a stage
-holding every whole frame written so far. The particle count may change between frames: ``ids``
+holding every whole frame written so far. ``snapshot`` copies a frame off the device and
+``write_arrays`` writes it, so the CLI writes frames on a background thread while the run goes on. The particle count may change between frames: ``ids``
 and ``widths`` are written with every sample.
 """
 
@@ -82,16 +83,21 @@ class UsdWriter:
                 bodies.append((name, rest[sel], d[sel]))
         self.begin_arrays(x[wall], d[wall], bodies)
 
-    def write(self, sim):
-        """Write the current state as the frame at the simulation's time."""
+    def snapshot(self, sim):
+        """Copy what a frame needs from the device (the only part that must wait for the GPU);
+        returns the arguments of :meth:`write_arrays`."""
         n = sim.particle_count
         kind = sim.model.particle_kind.numpy()[:n]
         sel = np.isin(kind, [KIND_NAMES[k] for k in self.kinds])
         fields = {f: getattr(sim.state, FIELDS[f][0]).numpy()[:n][sel] for f in self.fields}
         bs = sim.body_state() if sim.model.body_count else None
-        self.write_arrays(self.frame_of(sim.time), sim.state.particle_x.numpy()[:n][sel], sim.model.particle_id.numpy()[:n][sel],
-                          sim.model.particle_diameter.numpy()[:n][sel], sim.state.particle_v.numpy()[:n][sel], fields,
-                          None if bs is None else bs["position"], None if bs is None else bs["orientation"])
+        return (self.frame_of(sim.time), sim.state.particle_x.numpy()[:n][sel], sim.model.particle_id.numpy()[:n][sel],
+                sim.model.particle_diameter.numpy()[:n][sel], sim.state.particle_v.numpy()[:n][sel], fields,
+                None if bs is None else bs["position"], None if bs is None else bs["orientation"])
+
+    def write(self, sim):
+        """Write the current state as the frame at the simulation's time."""
+        self.write_arrays(*self.snapshot(sim))
 
     def resume(self, sim):
         """Continue a stage after a restart: keep the frames up to the simulation's time."""
