@@ -39,6 +39,7 @@ from warpmps.config import SolverConfig
 from warpmps.model import lattice_constants
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from helpers import SENTINEL, assert_close, assert_untouched, clear_of, f32, make_grid, sentinel_vec3  # noqa: E402
 import reference as ref  # noqa: E402
 
 D0 = 0.1
@@ -49,13 +50,7 @@ KIND_P = np.array([0.35, 0.15, 0.15, 0.15, 0.12, 0.08])
 CENTRE = np.array([-0.3, -1.2, -0.05])
 RTOL_SUM = 1e-4  # float32 neighbour sums, relative to the per-particle magnitude scale (see module doc)
 RTOL_POINT = 1e-5  # float32 point-wise formulas (<10 operations), relative to their scale
-SENTINEL = 12345.0  # pre-filled into outputs: inactive slots must keep it
 NO_TRIP = 2147483647  # guard key meaning "no trip" (warpmps.kernels.common.NO_TRIP)
-
-
-def f32(a):
-    """Round to float32 (what the device stores) and return float64."""
-    return np.asarray(a, np.float32).astype(np.float64)
 
 
 @dataclass
@@ -76,17 +71,6 @@ class Cloud:
         return len(self.x)
 
 
-def _clear_of(x, thresholds):
-    """No pair (i != j) with |r_ij - T_ij| <= BAND, for each threshold matrix T (broadcast to N x N)."""
-    _, r = ref.pairs(x)
-    off = ~np.eye(len(x), dtype=bool)
-    for t in thresholds:
-        t = np.broadcast_to(np.asarray(t, np.float64), r.shape)
-        if np.any(off & (np.abs(r - t) <= 1e-6 + 1e-6 * t)):
-            return False
-    return True
-
-
 def make_cloud(seed, shape=(6, 6, 6), centres=(CENTRE,), thresholds=None, all_move=False):
     """Jittered lattice(s) of mixed sizes and kinds; ``thresholds(cloud)`` lists the cut-off matrices
     that no pair may sit at (the seed is advanced until none does)."""
@@ -104,7 +88,7 @@ def make_cloud(seed, shape=(6, 6, 6), centres=(CENTRE,), thresholds=None, all_mo
             v[np.isin(kind, ("wall", "dummy", "small_wall"))] = 0.0  # boundaries are at rest
         body = np.where(np.isin(kind, ("rigid", "small_rigid")), rng.integers(0, 3, n), -1).astype(np.int32)
         cloud = Cloud(f32(x), kind, f32(d), f32(rho), f32(v), body)
-        if thresholds is None or _clear_of(cloud.x, thresholds(cloud)):
+        if thresholds is None or clear_of(cloud.x, thresholds(cloud)):
             return cloud
     raise RuntimeError("no clear cloud found")
 
@@ -140,15 +124,6 @@ def setup(cloud, device, config, spare=24, seed=1):
     return Setup(model, state, xw, grid, n, cap)
 
 
-def make_grid(model, x):
-    """The hash grid as the solver builds it."""
-    g = model.solver_config.grid_dim
-    grid = wp.HashGrid(g, g, g, device=model.device)
-    grid.reserve(model.capacity)
-    grid.build(x, max(model.params.query_radius, model.params.lap_query_radius))
-    return grid
-
-
 def padded(values, cap, fill, dtype=np.float32):
     values = np.asarray(values)
     out = np.full((cap,) + values.shape[1:], fill, dtype=dtype)
@@ -160,35 +135,11 @@ def sentinel_scalar(cap, device):
     return wp.full(cap, SENTINEL, dtype=float, device=device)
 
 
-def sentinel_vec3(cap, device):
-    return wp.array(np.full((cap, 3), SENTINEL, np.float32), dtype=wp.vec3, device=device)
-
-
-def assert_close(got, want, scale, rtol, what, kind=None):
-    got = np.asarray(got, np.float64).reshape(len(want), -1)
-    want = np.asarray(want, np.float64).reshape(len(want), -1)
-    assert np.all(np.isfinite(got)), f"{what}: non-finite kernel values"
-    err = np.abs(got - want).max(axis=1)
-    tol = rtol * np.asarray(scale, np.float64)
-    bad = np.nonzero(err > tol)[0]
-    if len(bad):
-        lines = []
-        for i in bad[np.argsort(-(err[bad] / np.maximum(tol[bad], 1e-300)))][:8]:
-            k = "" if kind is None else f" kind={kind[i]}"
-            lines.append(f"  i={i}{k} kernel={got[i]} reference={want[i]} |err|={err[i]:.3g} tol={tol[i]:.3g}")
-        raise AssertionError(f"{what}: {len(bad)} of {len(want)} particles off (rtol {rtol:g} of scale)\n" + "\n".join(lines))
-
-
 def assert_passthrough(out, src, n, what):
     """Kernels that advance positions copy inactive slots through unchanged (parked particles stay parked)."""
     a = out.numpy()[n:]
     b = (src.numpy() if hasattr(src, "numpy") else np.asarray(src))[n:]
     assert np.array_equal(a, b), f"{what}: inactive slots were not copied through"
-
-
-def assert_untouched(arr, n, what):
-    a = arr.numpy()[n:]
-    assert np.all(a == SENTINEL), f"{what}: kernel wrote inactive slots"
 
 
 # ============================================================================= lattice constants
@@ -369,7 +320,6 @@ def test_pressure_gradient(device, mode, alpha):
     n0, n0_grad, _ = ref.lattice_sums(cfg.re_ratio, cfg.re_lap_ratio)
     want, scale = ref.pressure_gradient(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, p, p_hat, body=cloud.body, mode=mode, alpha_rho_c_d=arcd, d0=D0,
                                         re_ratio=cfg.re_ratio, n0=n0, n0_grad=n0_grad)
-    moving = np.isin(cloud.kind, ref.MOVING)
     pushed = np.isin(cloud.kind, ("fluid", "rigid"))  # small particles are in no MPS sum
     fluid = cloud.kind == "fluid"  # rigid particles feel water only (and here some have none near)
     assert np.all(np.linalg.norm(want[fluid], axis=1) > 0) and np.all(want[~pushed] == 0)

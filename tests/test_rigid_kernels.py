@@ -57,10 +57,11 @@ from warpmps import ops
 from warpmps.bodies import BodyShape, LogParams, box_shape, line_shape, log_shape
 from warpmps.builder import SceneBuilder
 from warpmps.config import SolverConfig
-from warpmps.kernels.contact import ContactParams
+from warpmps.solver import contact_params as solver_contact_params
 from warpmps.model import KIND_NAMES
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from helpers import SENTINEL, assert_close, assert_untouched, clear_of, f32, make_grid, sentinel_vec3  # noqa: E402
 import reference_rigid as ref  # noqa: E402
 
 D0 = 0.1
@@ -71,7 +72,6 @@ KIND_P = np.array([0.2, 0.15, 0.1, 0.3, 0.15, 0.1])
 CENTRE = np.array([-0.3, -1.2, -0.05])
 RTOL_SUM = 1e-4  # float32 sums (neighbour sums, atomic per-body reductions), relative to their magnitude scale
 RTOL_POINT = 1e-5  # float32 point-wise formulas (< ~50 operations), relative to their scale (~100 ulp)
-SENTINEL = 12345.0  # pre-filled into outputs: slots a kernel must not write keep it
 NO_TRIP = 2147483647  # guard key meaning "no trip" (warpmps.kernels.common.NO_TRIP)
 
 
@@ -79,11 +79,6 @@ def solver_config():
     """The contact constants are set here, not taken from the defaults, so that the tests keep their
     meaning when a default changes; zeta = 0.5 makes the normal damping a large part of the force."""
     return SolverConfig(sound_speed=C, contact_stiffness=1.0, contact_damping=0.5, friction_mu=0.25, friction_gamma=0.2)
-
-
-def f32(a):
-    """Round to float32 (what the device stores) and return float64."""
-    return np.asarray(a, np.float32).astype(np.float64)
 
 
 # ============================================================================= clouds (contact, friction)
@@ -121,17 +116,6 @@ def contact_distance(c):
     return 0.5 * (c.d[:, None] + c.d[None, :])
 
 
-def _clear_of(x, thresholds):
-    """No pair (i != j) with |r_ij - T_ij| <= BAND, for each threshold matrix T."""
-    _, r = ref.pairs(x)
-    off = ~np.eye(len(x), dtype=bool)
-    for t in thresholds:
-        t = np.broadcast_to(np.asarray(t, np.float64), r.shape)
-        if np.any(off & (np.abs(r - t) <= 1e-6 + 1e-6 * t)):
-            return False
-    return True
-
-
 def make_cloud(seed, shape=(5, 5, 5), kinds=KINDS, kind_p=KIND_P, v_scale=1.0, bodies=3):
     """Jittered lattice of mixed sizes and kinds, the body particles split among ``bodies`` bodies (one
     density each), random velocities for all; no pair within BAND of its contact distance (the seed is
@@ -149,7 +133,7 @@ def make_cloud(seed, shape=(5, 5, 5), kinds=KINDS, kind_p=KIND_P, v_scale=1.0, b
         rho = np.where(is_body, rng.uniform(500.0, 900.0, bodies)[np.maximum(body, 0)], 1000.0)
         v = rng.normal(0.0, v_scale, (n, 3))
         cloud = Cloud(f32(x), kind, f32(d), f32(rho), f32(v), body)
-        if _clear_of(cloud.x, [contact_distance(cloud)]) and len(set(body[is_body])) == bodies:
+        if clear_of(cloud.x, [contact_distance(cloud)]) and len(set(body[is_body])) == bodies:
             return cloud
     raise RuntimeError("no clear cloud found")
 
@@ -222,54 +206,15 @@ def setup(cloud, device, config, spare=24, seed=1, orient=True):
     return Setup(model, state, mc, perm, xw, vw, make_grid(model, xw), n, cap, bodies)
 
 
-def make_grid(model, x):
-    """The hash grid as the solver builds it."""
-    g = model.solver_config.grid_dim
-    grid = wp.HashGrid(g, g, g, device=model.device)
-    grid.reserve(model.capacity)
-    grid.build(x, max(model.params.query_radius, model.params.lap_query_radius))
-    return grid
-
-
 def contact_params(model, cfg):
-    """ContactParams filled as Solver._rigid_stages fills them."""
-    cp = ContactParams()
-    cp.pressure_scale = cfg.contact_stiffness * cfg.rho0 * model.sound_speed**2
-    cp.area_factor = cfg.friction_gamma * math.pi
-    cp.damping_ratio = cfg.contact_damping
-    cp.mu = cfg.friction_mu
-    cp.query_radius = 1.1 * model.d_max
-    return cp
+    """ContactParams exactly as the solver fills them."""
+    return solver_contact_params(model, cfg)
 
 
 def ref_constants(model, cfg):
     """The same constants in float64 for the references."""
     return dict(pressure_scale=cfg.contact_stiffness * cfg.rho0 * model.sound_speed**2, area_factor=cfg.friction_gamma * math.pi,
                 damping_ratio=cfg.contact_damping)
-
-
-def sentinel_vec3(cap, device):
-    return wp.array(np.full((cap, 3), SENTINEL, np.float32), dtype=wp.vec3, device=device)
-
-
-def assert_close(got, want, scale, rtol, what, kind=None):
-    got = np.asarray(got, np.float64).reshape(len(want), -1)
-    want = np.asarray(want, np.float64).reshape(len(want), -1)
-    assert np.all(np.isfinite(got)), f"{what}: non-finite kernel values"
-    err = np.abs(got - want).max(axis=1)
-    tol = rtol * np.asarray(scale, np.float64)
-    bad = np.nonzero(err > tol)[0]
-    if len(bad):
-        lines = []
-        for i in bad[np.argsort(-(err[bad] / np.maximum(tol[bad], 1e-300)))][:8]:
-            k = "" if kind is None else f" kind={kind[i]}"
-            lines.append(f"  i={i}{k} kernel={got[i]} reference={want[i]} |err|={err[i]:.3g} tol={tol[i]:.3g}")
-        raise AssertionError(f"{what}: {len(bad)} of {len(want)} off (rtol {rtol:g} of scale)\n" + "\n".join(lines))
-
-
-def assert_untouched(arr, n, what):
-    a = arr.numpy()[n:]
-    assert np.all(a == SENTINEL), f"{what}: kernel wrote inactive slots"
 
 
 def relative_change(a, b, scale):

@@ -22,7 +22,7 @@ The log (BRIEF section 8, the paper's Fig. 2), along +x with its roots at the +x
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -150,6 +150,19 @@ class LogParams:
         check_range("root_spread", self.root_spread, 0.0, 1.0)
         check_range("small_ratio", self.small_ratio, 0.0, 1.0, lo_open=True)
         check_range("specific_gravity", self.specific_gravity, 0.0, None, lo_open=True)
+
+
+def log_params_of(params) -> LogParams:
+    """The LogParams fields of a scene's parameters (scenes whose Params extend LogParams)."""
+    return LogParams(**{f.name: getattr(params, f.name) for f in fields(LogParams)})
+
+
+def quat_mul(a, b):
+    """Hamilton product a b of quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
 
 
 def log_shape(p: LogParams = LogParams(), rho0=1000.0):

@@ -12,7 +12,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .kernels import gauges, probes
+from .kernels import probes
 from .solver import Stage
 
 

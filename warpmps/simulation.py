@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import time as _time
 
 import numpy as np

@@ -40,7 +40,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .kernels import body_pressure, collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, number_density, pressure, pressure_gradient, pressure_min, probes, timestep, viscosity
+from .kernels import body_pressure, collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, number_density, pressure, pressure_gradient, pressure_min, timestep, viscosity
 from .kernels.timestep import TimestepParams
 
 CAUSES = {0: "non-finite value", 1: "particle left the domain", 2: "speed above the limit"}
@@ -57,6 +57,17 @@ class GuardTrip(RuntimeError):
         self.cause = cause
         self.position = position
         self.velocity = velocity
+
+
+def contact_params(model, cfg):
+    """The ContactParams struct of the contact and friction stages."""
+    cp = contact.ContactParams()
+    cp.pressure_scale = cfg.contact_stiffness * cfg.rho0 * model.sound_speed**2
+    cp.area_factor = cfg.friction_gamma * math.pi
+    cp.damping_ratio = cfg.contact_damping
+    cp.mu = cfg.friction_mu
+    cp.query_radius = 1.1 * model.d_max  # contact distances are at most d_max; 10 % slack for x_new vs the grid's x*
+    return cp
 
 
 @dataclass
@@ -192,13 +203,7 @@ class Solver:
     def _rigid_stages(self):
         m, s, cfg = self.model, self.state, self.config
         c, dev, cap, nb = s.particle_count, m.device, m.capacity, max(m.body_count, 1)
-        cp = contact.ContactParams()
-        cp.pressure_scale = cfg.contact_stiffness * cfg.rho0 * m.sound_speed**2
-        cp.area_factor = cfg.friction_gamma * math.pi
-        cp.damping_ratio = cfg.contact_damping
-        cp.mu = cfg.friction_mu
-        cp.query_radius = 1.1 * m.d_max
-        self.contact_params = cp
+        cp = self.contact_params = contact_params(m, cfg)
         self.a_contact = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self.a_friction = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self.body_q_new = wp.zeros(nb, dtype=wp.transform, device=dev)

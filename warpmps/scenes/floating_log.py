@@ -14,11 +14,11 @@ a floating body displaces its weight, so the submerged fraction is the specific 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..bodies import LogParams, log_shape
+from ..bodies import LogParams, log_params_of, log_shape
 from ..builder import SceneBuilder
 from ..config import check_range
 from ..diagnostics import FluidMotion, SubmergedFraction
@@ -42,9 +42,6 @@ class Params(LogParams):
         check_range("depth", self.depth, self.trunk_diameter + 2 * self.d0 - 1e-9, None)
         check_range("release_fraction", self.release_fraction, 0.0, 1.0)
 
-    def log(self) -> LogParams:
-        return LogParams(**{f.name: getattr(self, f.name) for f in fields(LogParams)})
-
 
 SOLVER_DEFAULTS = {"gravity_ramp": 0.2, "pressure_gradient": "symmetric", "artificial_viscosity": 0.4, "damping_time": 1.0,
                    "damping_tau": 0.05}
@@ -62,7 +59,7 @@ def build(case, device):
 
     p, solver = case.scene, case.solver
     d = p.d0
-    shape = log_shape(p.log(), solver.rho0)
+    shape = log_shape(log_params_of(p), solver.rho0)
     lo, hi = shape.points.min(0) - 0.5 * d, shape.points.max(0) + 0.5 * d
     span = hi - lo
     nx = int(math.ceil((span[0] + 2 * p.margin) / d))

@@ -12,23 +12,16 @@ water's kinetic energy. What it checks: bodies never pass through one another or
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..bodies import LogParams, log_shape, quat_from_axis_angle
+from ..bodies import LogParams, log_params_of, log_shape, quat_from_axis_angle, quat_mul, quat_to_matrix
 from ..builder import SceneBuilder
 from ..config import check_choice, check_range
 from ..diagnostics import FluidMotion
 
 DESCRIPTION = "logs dropped crosswise onto one another and onto a floor, in air or water; no pass-through"
-
-
-def quat_mul(a, b):
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
 
 
 @dataclass(frozen=True)
@@ -53,9 +46,6 @@ class Params(LogParams):
         check_range("depth", self.depth, 2 * self.d0, None)
         check_range("margin", self.margin, 2 * self.d0, None)
 
-    def log(self) -> LogParams:
-        return LogParams(**{f.name: getattr(self, f.name) for f in fields(LogParams)})
-
 
 SOLVER_DEFAULTS = {}
 RUN_DEFAULTS = {"duration": 2.0, "output_interval": 0.02}
@@ -73,7 +63,7 @@ def build(case, device):
 
     p, solver = case.scene, case.solver
     d = p.d0
-    shape = log_shape(p.log(), solver.rho0)
+    shape = log_shape(log_params_of(p), solver.rho0)
     com = (shape.diameters[:, None] ** 3 * shape.points).sum(0) / np.sum(shape.diameters**3)
     half_len = np.max(np.linalg.norm(shape.points - com, axis=1)) + d
     n = int(math.ceil((2 * half_len + 2 * p.margin) / d))
@@ -91,8 +81,6 @@ def build(case, device):
     for k in range(p.logs):
         yaw = math.radians(90.0 * k + p.yaw_step * k)
         q = quat_mul(quat_from_axis_angle((0, 0, 1), yaw), quat_from_axis_angle((0, 1, 0), math.radians(p.tilt)))
-        from ..bodies import quat_to_matrix
-
         rot = quat_to_matrix(q)
         centre = np.array([0.5 * side, 0.5 * side, z])
         origin = centre - rot @ com

@@ -1,0 +1,61 @@
+"""Helpers shared by the kernel tests (tests/test_kernels.py, tests/test_rigid_kernels.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+SENTINEL = 12345.0
+"""Pre-filled into outputs: inactive slots must keep it."""
+
+
+def f32(a):
+    """Round to float32 (what the device stores) and return float64."""
+    return np.asarray(a, np.float32).astype(np.float64)
+
+
+def clear_of(x, thresholds):
+    """No pair (i != j) with |r_ij - T_ij| <= 1e-6 m + 1e-6 T_ij, for each threshold matrix T
+    (broadcast to N x N): no pair sits at a cut-off where float32 and float64 may disagree."""
+    x = np.asarray(x, np.float64)
+    r = np.linalg.norm(x[None, :, :] - x[:, None, :], axis=-1)
+    off = ~np.eye(len(x), dtype=bool)
+    for t in thresholds:
+        t = np.broadcast_to(np.asarray(t, np.float64), r.shape)
+        if np.any(off & (np.abs(r - t) <= 1e-6 + 1e-6 * t)):
+            return False
+    return True
+
+
+def make_grid(model, x):
+    """The hash grid as the solver builds it."""
+    g = model.solver_config.grid_dim
+    grid = wp.HashGrid(g, g, g, device=model.device)
+    grid.reserve(model.capacity)
+    grid.build(x, max(model.params.query_radius, model.params.lap_query_radius))
+    return grid
+
+
+def sentinel_vec3(cap, device):
+    return wp.array(np.full((cap, 3), SENTINEL, np.float32), dtype=wp.vec3, device=device)
+
+
+def assert_close(got, want, scale, rtol, what, kind=None):
+    """|got - want| <= rtol * scale per particle (max over components), with the worst listed."""
+    got = np.asarray(got, np.float64).reshape(len(want), -1)
+    want = np.asarray(want, np.float64).reshape(len(want), -1)
+    assert np.all(np.isfinite(got)), f"{what}: non-finite kernel values"
+    err = np.abs(got - want).max(axis=1)
+    tol = rtol * np.asarray(scale, np.float64)
+    bad = np.nonzero(err > tol)[0]
+    if len(bad):
+        lines = []
+        for i in bad[np.argsort(-(err[bad] / np.maximum(tol[bad], 1e-300)))][:8]:
+            k = "" if kind is None else f" kind={kind[i]}"
+            lines.append(f"  i={i}{k} kernel={got[i]} reference={want[i]} |err|={err[i]:.3g} tol={tol[i]:.3g}")
+        raise AssertionError(f"{what}: {len(bad)} of {len(want)} particles off (rtol {rtol:g} of scale)\n" + "\n".join(lines))
+
+
+def assert_untouched(arr, n, what):
+    a = arr.numpy()[n:]
+    assert np.all(a == SENTINEL), f"{what}: kernel wrote inactive slots"
