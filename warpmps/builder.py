@@ -212,6 +212,7 @@ class SceneBuilder:
             body_mass=[b["mass"] for b in self.bodies] or None,
             body_inv_inertia=[b["inv_inertia"] for b in self.bodies] or None,
         )
+        model.body_density = np.array([bd["mass"] / bd["volume"] for bd in self.bodies], np.float64)  # kg/m^3, incl. bodies released later
         state = State(model, x, np.concatenate(self._v), body_q=[b["q"] for b in self.bodies] or None,
                       body_v=[b["v"] for b in self.bodies] or None, body_w=[b["w"] for b in self.bodies] or None, body_L=[b["L"] for b in self.bodies] or None)
         return model, state

@@ -8,12 +8,17 @@ output times only, never inside the step.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import warp as wp
 
 from . import ops
 from .kernels import probes
+from .model import KIND_NAMES
 from .solver import Stage
+
+KIND_REMOVED = KIND_NAMES["removed"]
 
 
 class Diagnostic:
@@ -212,3 +217,226 @@ class SubmergedFraction(Diagnostic):
             else:
                 hi = mid
         return below(0.5 * (lo + hi)) / float(np.sum(d**3))
+
+
+# ---------------------------------------------------------------------------------------------
+# Channel diagnostics (bridge scene); coordinates in the channel frame (x downstream along the
+# bed, y across, z normal to the bed), see kernels/channel_gauges.py.
+
+
+class ChannelLevel(Diagnostic):
+    """Water level (m above the local bed) by the column method over a gauge window
+    [x_c - length/2, x_c + length/2) x [y0, y1): the mean over d x d columns of the water (and
+    submerged log) volume below each column's highest water particle, over the column area."""
+
+    units = "m"
+
+    def __init__(self, name, x_center, length, y0, y1, d):
+        self.name = name
+        self.d = float(d)
+        self.nx = max(1, int(round(length / d)))
+        self.ny = max(1, int(round((y1 - y0) / d)))
+        self.x0 = float(x_center) - 0.5 * self.nx * self.d
+        self.y0 = float(y0)
+        self.attrs = {"x_center": float(x_center), "window_length": self.nx * self.d, "y_range": np.array([y0, y0 + self.ny * self.d]),
+                      "method": "mean over d x d columns of (water + log volume below the column's highest water particle) / d^2"}
+        self._buf = None
+
+    def sample(self, sim):
+        m, s = sim.model, sim.state
+        if self._buf is None:
+            n = self.nx * self.ny
+            self._buf = (wp.zeros(n, dtype=float, device=m.device), wp.zeros(n, dtype=float, device=m.device))
+        top, fill = self._buf
+        ops.launch_column_level(m, s.particle_count, self.x0, self.y0, self.d, self.nx, self.ny, 0.0, s.particle_x, top, fill)
+        return float(np.mean(fill.numpy().astype(np.float64)) / self.d**2)
+
+
+class SectionDischarge(Diagnostic):
+    """Discharge (m^3/s) through the section x = x_s: sum of V u_x over the water particles in a
+    slab of ``length`` around it, / length."""
+
+    name = "discharge"
+    units = "m^3/s"
+
+    def __init__(self, x_s, length, y0, y1):
+        self.x_s, self.length, self.y0, self.y1 = float(x_s), float(length), float(y0), float(y1)
+        self.attrs = {"x": self.x_s, "slab_length": self.length, "method": "sum of V_j u_j,x over water in the slab / slab length"}
+        self._flux = None
+
+    def sample(self, sim):
+        m, s = sim.model, sim.state
+        if self._flux is None:
+            self._flux = wp.zeros(1, dtype=float, device=m.device)
+        ops.launch_section_flux(m, s.particle_count, self.x_s, self.length, self.y0, self.y1, s.particle_x, s.particle_v, self._flux)
+        return float(self._flux.numpy()[0])
+
+
+class Froude(Diagnostic):
+    """Froude number u / sqrt(g_n h) at a section, u = Q / (B h), from a discharge and a level
+    diagnostic sampled just before it (g_n: gravity normal to the bed)."""
+
+    name = "froude"
+    units = "1"
+
+    def __init__(self, discharge, level, width, g_normal):
+        self.discharge, self.level, self.width, self.g_normal = discharge, level, float(width), float(g_normal)
+        self.attrs = {"discharge": discharge.name, "level": level.name}
+
+    def sample(self, sim):
+        q = sim.series[self.discharge.name][-1] if len(sim.series[self.discharge.name]) == len(sim.series["time"]) else self.discharge.sample(sim)
+        h = sim.series[self.level.name][-1] if len(sim.series[self.level.name]) == len(sim.series["time"]) else self.level.sample(sim)
+        h = float(h)
+        if h <= 0.0:
+            return 0.0
+        return float(q) / (self.width * h) / math.sqrt(self.g_normal * h)
+
+
+class LogsNearDeck:
+    """Projected area of log particles within ``length`` upstream of the deck face, on the
+    cross-section (y, z) in d x d cells, over the flow section ``flow_area`` (the ratio), and the
+    number of logs with a particle in that range: two diagnostics from one pass."""
+
+    def __init__(self, x_face, length, y0, y1, z_top, d, flow_area):
+        self.x0, self.x1 = float(x_face) - float(length), float(x_face)
+        self.d = float(d)
+        self.y0 = float(y0)
+        self.ny = int(math.ceil((y1 - y0) / d))
+        self.nz = int(math.ceil(z_top / d))
+        self.flow_area = float(flow_area)
+        self._buf = None
+        self._count = 0
+
+    def _compute(self, sim):
+        m, s = sim.model, sim.state
+        if self._buf is None:
+            self._buf = (wp.zeros(self.ny * self.nz, dtype=wp.int32, device=m.device), wp.zeros(max(m.body_count, 1), dtype=wp.int32, device=m.device))
+        cells, bodies = self._buf
+        ops.launch_projected_area(m, s.particle_count, self.x0, self.x1, self.y0, 0.0, self.d, self.ny, self.nz, s.particle_x, cells, bodies)
+        area = float(cells.numpy().sum()) * self.d**2
+        self._count = int(bodies.numpy()[: m.body_count].sum())
+        return area / self.flow_area
+
+    def diagnostics(self):
+        parent = self
+        attrs = {"x_range": np.array([self.x0, self.x1]), "flow_area": self.flow_area, "cell": self.d}
+
+        class _Ratio(Diagnostic):
+            name, units = "projected_area_ratio", "1"
+
+            def sample(self, sim):
+                return parent._compute(sim)
+
+        class _Count(Diagnostic):
+            name, units = "logs_in_range", "1"
+
+            def sample(self, sim):
+                return parent._count
+
+        r, c = _Ratio(), _Count()
+        r.attrs = dict(attrs, method="log particles in the range mark d x d cells of the cross-section; marked area / flow_area")
+        c.attrs = dict(attrs, method="logs with at least one particle in the range")
+        return [r, c]
+
+
+class DeckForce(Diagnostic):
+    """Force of the water and the logs on the deck (N), [F_horizontal, F_y, F_vertical] in world
+    axes (the channel frame rotated back by the bed angle), from the pair forces of
+    kernels/deck_force.py at the sample time (instantaneous). ``deck_force_water`` and
+    ``deck_force_logs`` hold the two parts."""
+
+    name = "deck_force"
+    units = "N"
+
+    def __init__(self, id_lo, id_hi, slope_angle, part="total"):
+        self.id_lo, self.id_hi = int(id_lo), int(id_hi)
+        c, s = math.cos(slope_angle), math.sin(slope_angle)
+        self.e_h = np.array([c, 0.0, s])  # world horizontal, downstream, in channel coordinates
+        self.e_v = np.array([-s, 0.0, c])  # world up
+        self.part = part
+        if part != "total":
+            self.name = f"deck_force_{part}"
+        self.attrs = {"axes": "world: horizontal downstream, across, vertical up", "instantaneous": 1,
+                      "method": "pair forces of deck particles on water (pressure gradient) and logs (contact, no friction)"}
+        self._out = None
+        self.source = None
+
+    def sample(self, sim):
+        if self.source is not None:  # a part read from the total's pass
+            f = self.source._last[1 if self.part == "logs" else 0]
+            return self._world(f)
+        m, s, solver = sim.model, sim.state, sim.solver
+        if self._out is None:
+            from .solver import contact_params
+
+            self._out = wp.zeros(2, dtype=wp.vec3, device=m.device)
+            self._cp = contact_params(m, m.solver_config)
+            self._mode = {"standard": 0, "symmetric": 1, "conservative": 2}[m.solver_config.pressure_gradient]
+        solver.grid.build(s.particle_x, solver.cell_size)
+        ops.launch_deck_force(m, solver.grid, s.particle_count, self._cp, self._mode, self.id_lo, self.id_hi, s.particle_x, s.particle_p,
+                              solver.p_min, self._out)
+        self._last = self._out.numpy().astype(np.float64)
+        return self._world(self._last[0] + self._last[1])
+
+    def _world(self, f):
+        return np.array([f @ self.e_h, f[1], f @ self.e_v])
+
+    def parts(self):
+        water, logs = DeckForce(self.id_lo, self.id_hi, 0.0, "water"), DeckForce(self.id_lo, self.id_hi, 0.0, "logs")
+        for p in (water, logs):
+            p.source, p.e_h, p.e_v = self, self.e_h, self.e_v
+        return [water, logs]
+
+
+class ParticleAccounting:
+    """Particles added, removed and active (cumulative counts since the start), and the water
+    mass balance: M_water(t) - [M_water(0) + m (inflow -> water) - m (water removed)] (kg), which
+    is zero when no particle is lost or duplicated."""
+
+    def __init__(self, water_particle_mass):
+        self.m = float(water_particle_mass)
+        self._cache = None
+
+    def _compute(self, sim):
+        from .state import COUNTERS
+
+        c = sim.state.counters.numpy().astype(np.int64)
+        n = sim.particle_count
+        kind = sim.model.particle_kind.numpy()[:n]
+        active = int(np.count_nonzero(kind != KIND_REMOVED))
+        water = int(np.count_nonzero(kind == 0))
+        if not hasattr(self, "_water0"):
+            self._water0 = water - int(c[COUNTERS["inflow_to_fluid"]]) + int(c[COUNTERS["fluid_removed"]])
+        balance = self.m * (water - (self._water0 + c[COUNTERS["inflow_to_fluid"]] - c[COUNTERS["fluid_removed"]]))
+        self._cache = (int(c[COUNTERS["added"]]), int(c[COUNTERS["removed"]]), active, float(water * self.m), float(balance))
+        return self._cache
+
+    def state(self):
+        return {"water0": np.array([getattr(self, "_water0", -1)])}
+
+    def load_state(self, st):
+        if "water0" in st and int(st["water0"][0]) >= 0:
+            self._water0 = int(st["water0"][0])
+
+    def diagnostics(self):
+        parent = self
+        specs = [("particles_added", "1", 0, "particles created since the start (inflow and log feeder)"),
+                 ("particles_removed", "1", 1, "particles removed by the outflow since the start"),
+                 ("particles_active", "1", 2, "particles in the simulation (all kinds)"),
+                 ("water_mass", "kg", 3, "mass of the water particles"),
+                 ("mass_balance", "kg", 4, "M_water(t) - (M_water(0) + inflow - outflow), zero when nothing is lost")]
+        out = []
+        for k, (name, units, idx, doc) in enumerate(specs):
+            d = Diagnostic()
+            d.name, d.units, d.attrs = name, units, {"meaning": doc}
+
+            def sample(sim, idx=idx, first=(k == 0)):
+                if first or parent._cache is None:
+                    parent._compute(sim)
+                return parent._cache[idx]
+
+            d.sample = sample
+            if k == 0:
+                d.state, d.load_state = parent.state, parent.load_state
+            out.append(d)
+        return out

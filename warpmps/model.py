@@ -13,7 +13,7 @@ import warp as wp
 
 from .kernels.common import MPSParams
 
-KIND_NAMES = {"fluid": 0, "wall": 1, "dummy": 2, "rigid": 3, "small_rigid": 4, "small_wall": 5}
+KIND_NAMES = {"fluid": 0, "wall": 1, "dummy": 2, "rigid": 3, "small_rigid": 4, "small_wall": 5, "inflow": 6, "removed": 7}
 """Particle kinds by name, and the integer code kernels use."""
 KIND_BY_CODE = {v: k for k, v in KIND_NAMES.items()}
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from .kernels import channel_gauges, deck_force, feeder, inflow, outflow
 from .kernels import body_pressure, collision, contact, damping, friction, rigid, gauges, guard, integration, neighbors, number_density, pressure, pressure_gradient, pressure_min, probes, reorder, timestep, viscosity
 
 
@@ -76,7 +77,7 @@ def launch_collect_neighbors(model, grid, count, x, radius, max_neighbors, neigh
 
 
 def launch_cell_keys(model, count, cell_size, dims, x, keys, values):
-    _launch(reorder.cell_keys, model.capacity, [count, float(cell_size), wp.vec3i(*dims), x], [keys, values], model.device)
+    _launch(reorder.cell_keys, model.capacity, [count, float(cell_size), wp.vec3i(*dims), model.particle_kind, x], [keys, values], model.device)
 
 
 def launch_gather(model, count, order, src, dst):
@@ -175,3 +176,65 @@ def launch_body_pressure(model, grid, count, x, p):
     """p is read (water particles) and written (body particles): see kernels/body_pressure.py."""
     _launch(body_pressure.body_pressure, model.capacity, [grid.id, count, model.params, model.particle_kind, model.particle_diameter, x],
             [p], model.device)
+
+
+def _particle_outputs(model, state):
+    return [model.particle_kind, model.particle_diameter, model.particle_volume, model.particle_density, model.particle_body, model.particle_id,
+            model.particle_rest, state.particle_x, state.particle_v, state.particle_p, state.particle_n]
+
+
+def launch_inflow(model, state, guard_key, count_before, release_x, buffer_length, velocity):
+    """Soluble moving wall: move the buffer, turn particles past release_x into water (kernels/inflow.py)."""
+    _launch(inflow.snapshot_count, 1, [state.particle_count], [count_before], model.device)
+    _launch(inflow.inflow, model.capacity,
+            [count_before, guard_key, state.dt, float(release_x), float(buffer_length), wp.vec3(*velocity), model.capacity],
+            _particle_outputs(model, state) + [state.particle_count, state.counters, guard_key], model.device)
+
+
+def launch_outflow(model, state, guard_key, x_out, z_out, x_far, x_back, y_lo, y_hi, z_floor):
+    _launch(outflow.outflow, model.capacity,
+            [state.particle_count, guard_key, float(x_out), float(z_out), float(x_far), float(x_back), float(y_lo), float(y_hi), float(z_floor), 4.0 * model.d_max, model.particle_id, state.body_q],
+            [model.particle_kind, model.particle_body, state.particle_x, state.particle_v, state.particle_p, state.counters], model.device)
+
+
+def launch_feeder(model, state, guard_key, release_time, release_q, release_v, release_extent, surface_ref, template_kind, template_diameter,
+                  template_rest, density, probe_top, probe_blocked, feed):
+    n = template_kind.shape[0]
+    probe_top.fill_(-1.0e30)
+    probe_blocked.zero_()
+    _launch(feeder.feeder_probe, model.capacity, [state.particle_count, state.counters, release_q, release_extent, model.particle_kind,
+                                                   model.particle_diameter, state.particle_x], [probe_top, probe_blocked], model.device)
+    _launch(feeder.feeder_claim, 1, [state.time, guard_key, release_time, release_q, release_v, probe_top, probe_blocked, float(surface_ref), int(n),
+                                     model.capacity],
+            [state.particle_count, state.counters, state.body_q, state.body_v, state.body_w, state.body_L, feed, guard_key], model.device)
+    _launch(feeder.feeder_place, n, [feed, state.body_q, release_v, template_kind, template_diameter, template_rest, float(density)],
+            _particle_outputs(model, state), model.device)
+
+
+def launch_column_level(model, count, x0, y0, d, nx, ny, z_bed, x, col_top, col_sum):
+    """Per-column water tops, then the water and log volume below them (kernels/channel_gauges.py)."""
+    col_top.fill_(-1.0e30)
+    col_sum.zero_()
+    _launch(channel_gauges.column_top, model.capacity, [count, float(x0), float(y0), float(d), int(nx), int(ny), model.particle_kind,
+                                                         model.particle_diameter, x], [col_top], model.device)
+    _launch(channel_gauges.column_fill, model.capacity, [count, float(x0), float(y0), float(d), int(nx), int(ny), float(z_bed), model.particle_kind,
+                                                          model.particle_volume, x, col_top], [col_sum], model.device)
+
+
+def launch_section_flux(model, count, x_s, length, y0, y1, x, v, flux):
+    flux.zero_()
+    _launch(channel_gauges.section_flux, model.capacity, [count, float(x_s), float(length), float(y0), float(y1), model.particle_kind,
+                                                           model.particle_volume, x, v], [flux], model.device)
+
+
+def launch_projected_area(model, count, x0, x1, y0, z0, d, ny, nz, x, cell_mark, body_in_range):
+    cell_mark.zero_()
+    body_in_range.zero_()
+    _launch(channel_gauges.projected_area, model.capacity, [count, float(x0), float(x1), float(y0), float(z0), float(d), int(ny), int(nz),
+                                                             model.particle_kind, model.particle_body, x], [cell_mark, body_in_range], model.device)
+
+
+def launch_deck_force(model, grid, count, contact_params, mode, id_lo, id_hi, x, p, p_min, out):
+    out.zero_()
+    _launch(deck_force.deck_force, model.capacity, [grid.id, count, model.params, contact_params, int(mode), int(id_lo), int(id_hi), model.particle_kind,
+                                                     model.particle_id, model.particle_diameter, model.particle_volume, x, p, p_min], [out], model.device)

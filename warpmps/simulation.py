@@ -53,7 +53,10 @@ class Simulation:
         self.model, self.state = setup.model, setup.state
         self.diagnostics = setup.diagnostics
         self.attrs = dict(setup.attrs)
-        self.solver = Solver(self.model, self.state, extra_stages=[d.stage for d in self.diagnostics])
+        self.solver = Solver(self.model, self.state, extra_stages=[d.stage for d in self.diagnostics], post_stages=setup.post_stages)
+        self.body_fates = setup.body_fates
+        self.body_shapes = setup.body_shapes
+        self._compact = bool(setup.post_stages)  # particles come and go: compact the arrays at each sample
         self.series = {"time": []}
         self.series_meta = {"time": {"units": "s", "attrs": {}}}
         for d in self.diagnostics:
@@ -141,12 +144,19 @@ class Simulation:
                 "angular_velocity": self.state.body_w.numpy()[:k].astype(np.float64)}
 
     def _sample(self):
+        if self._compact:  # drop removed slots (and sort by cell) so that every output sees active particles only
+            self.solver.check_guard()
+            self.solver.reorder()
         self.series["time"].append(self.time)
         for d in self.diagnostics:
             self.series[d.name].append(np.asarray(d.sample(self), dtype=np.float64))
         if self.model.body_count:
             for key, val in self.body_state().items():
                 self.bodies[key].append(val)
+
+    def fates(self):
+        """Each body's fate now (strings), where the scene defines fates (the bridge's logs), else None."""
+        return self.body_fates(self) if self.body_fates is not None else None
 
     def bodies_array(self, name):
         """/bodies/<name> as a numpy array [T, K, 3 or 4]."""

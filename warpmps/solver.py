@@ -25,6 +25,8 @@ One step, in the order of the method (BRIEF sections 2-3):
     guard            non-finite / out of domain / too fast -> trip key; speed max for next dt
     <scene stages>   e.g. probes
     commit           copy the new state over the old unless the guard tripped; advance the clock
+    <emitters>       scene stages that add or remove particles, after the commit: inflow
+                     (soluble moving wall), outflow, log feeder (only where the scene has them)
 
 A stage the scene does not need is not in the list, so its kernel is neither launched nor
 compiled. The step allocates nothing and never reads back to the host, so on CUDA it is captured
@@ -42,8 +44,9 @@ import warp as wp
 from . import ops
 from .kernels import body_pressure, collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, number_density, pressure, pressure_gradient, pressure_min, timestep, viscosity
 from .kernels.timestep import TimestepParams
+from .state import COUNTERS
 
-CAUSES = {0: "non-finite value", 1: "particle left the domain", 2: "speed above the limit"}
+CAUSES = {0: "non-finite value", 1: "particle left the domain", 2: "speed above the limit", 3: "particle capacity exhausted"}
 
 
 class GuardTrip(RuntimeError):
@@ -82,9 +85,10 @@ class Stage:
 class Solver:
     """Advances a State of a Model in place, one explicit-MPS step at a time."""
 
-    def __init__(self, model, state, extra_stages=()):
+    def __init__(self, model, state, extra_stages=(), post_stages=()):
         """extra_stages: callables taking the solver and returning a Stage (or None), run after
-        the guard and before the commit."""
+        the guard and before the commit; post_stages: the same, run after the commit (stages that
+        add or remove particles: inflow, outflow, feeder)."""
         self.model = model
         self.state = state
         cfg = model.solver_config
@@ -132,7 +136,7 @@ class Solver:
 
         if model.body_count:
             self._check_contact_stiffness()
-        self._stages = self._build_stages(list(extra_stages))
+        self._stages = self._build_stages(list(extra_stages), list(post_stages))
         self._graphs = {}
         self._steps_since_reorder = 0
         self.reorders = 0
@@ -140,7 +144,7 @@ class Solver:
         ops.launch_speed_maximum(model, state.particle_count, state.particle_v, self.speed_max)
 
     # ------------------------------------------------------------------ stage list
-    def _build_stages(self, extra):
+    def _build_stages(self, extra, post=()):
         m, s, cfg = self.model, self.state, self.config
         c = s.particle_count
         st = []
@@ -179,6 +183,10 @@ class Solver:
             if stage is not None:
                 st.append(stage)
         st.append(Stage("commit", self._commit, [integration, rigid] if m.body_count else [integration]))
+        for make in post:
+            stage = make(self)
+            if stage is not None:
+                st.append(stage)
         return st
 
     def _check_contact_stiffness(self):
@@ -193,6 +201,7 @@ class Solver:
         n = m.initial_count
         kind = m.particle_kind.numpy()[:n]
         rho = m.particle_density.numpy()[:n][np.isin(kind, [KIND_NAMES["rigid"], KIND_NAMES["small_rigid"]])]
+        rho = np.concatenate([rho, getattr(m, "body_density", np.zeros(0))])  # bodies without particles yet (log feeder)
         rho_min = float(rho.min())
         c_num = cfg.dt * m.sound_speed / m.d0 if cfg.dt_mode == "fixed" else cfg.courant_sound
         k_max = rho_min / (c_num**2 * cfg.friction_gamma * math.pi * cfg.rho0)
@@ -247,6 +256,13 @@ class Solver:
         """Launch one step (no host sync, no allocation)."""
         for st in self._stages:
             st.run()
+
+    def load_modules(self):
+        """Compile (or load from Warp's kernel cache) every kernel module the step uses, so that
+        timed runs do not count compilation."""
+        for st in self._stages:
+            for mod in st.modules:
+                wp.load_module(mod, device=self.model.device)
 
     def _graph(self, k):
         g = self._graphs.get(k)
@@ -338,6 +354,11 @@ class Solver:
         x, v = self.trip_xv.numpy()
         cause = CAUSES[cause_code]
         detail = ""
+        if cause_code == 3:
+            msg = (f"guard stopped the run at step {step - 1}, t = {float(s.time.numpy()[0]):.6g} s: {cause}: all {m.capacity} particle "
+                   f"slots are in use and the inflow or the log feeder needs more; raise the case's capacity (capacity_factor) "
+                   f"or shorten the run")
+            raise GuardTrip(msg, step=step - 1, time=float(s.time.numpy()[0]), particle=-1, cause=cause, position=None, velocity=None)
         if cause_code == 1:
             lo = ", ".join(f"{float(v):.4g}" for v in m.domain_lo)
             hi = ", ".join(f"{float(v):.4g}" for v in m.domain_hi)
@@ -351,7 +372,8 @@ class Solver:
 
     # ------------------------------------------------------------------ reordering
     def reorder(self):
-        """Permute all per-particle arrays so that particles of one cell are adjacent in memory."""
+        """Permute all per-particle arrays so that particles of one cell are adjacent in memory, and
+        drop the slots of particles removed by the outflow since the last reordering."""
         m, s = self.model, self.state
         cap = m.capacity
         if not hasattr(self, "_sort_keys"):
@@ -359,6 +381,7 @@ class Solver:
             self._sort_values = wp.zeros(2 * cap, dtype=wp.int32, device=m.device)
             self._scratch = {dt: wp.zeros(cap, dtype=dt, device=m.device) for dt in (wp.vec3, wp.float32, wp.int32)}
         count = int(s.particle_count.numpy()[0])
+        pending = int(s.counters.numpy()[COUNTERS["pending_removed"]])
         dims = (self.config.grid_dim,) * 3
         ops.launch_cell_keys(m, s.particle_count, self.cell_size, dims, s.particle_x, self._sort_keys, self._sort_values)
         wp.utils.radix_sort_pairs(self._sort_keys, self._sort_values, count)
@@ -367,5 +390,10 @@ class Solver:
             tmp = self._scratch[arr.dtype]
             ops.launch_gather(m, s.particle_count, order, arr, tmp)
             wp.copy(arr, tmp, count=count)
+        if pending:  # removed slots were sorted to the end: drop them
+            s.particle_count.fill_(count - pending)
+            c = s.counters.numpy()
+            c[COUNTERS["pending_removed"]] = 0
+            s.counters.assign(wp.array(c, dtype=wp.int32, device=m.device))
         self._steps_since_reorder = 0
         self.reorders += 1

@@ -19,7 +19,7 @@ from ..config import Case
 
 PARTICLE_MODEL = ("particle_kind", "particle_diameter", "particle_volume", "particle_density", "particle_body", "particle_id", "particle_rest")
 PARTICLE_STATE = ("particle_x", "particle_v", "particle_p", "particle_n")
-CLOCK = ("particle_count", "time", "step", "dt")
+CLOCK = ("particle_count", "time", "step", "dt", "counters")
 BODY_STATE = ("body_q", "body_v", "body_w", "body_L")
 
 

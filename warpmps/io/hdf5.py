@@ -29,8 +29,11 @@ def write_run(sim, path, checkpoint=True, status=None):
             f.attrs["device"] = str(sim.device) + (f" ({sim.device.name})" if sim.device.is_cuda else "")
             f.attrs["d0"] = sim.model.d0
             f.attrs["particles"] = sim.particle_count
+            from ..model import KIND_NAMES
+
+            kinds_now = sim.model.particle_kind.numpy()[: sim.particle_count]
             for kind in sorted(sim.model.kinds_present):
-                f.attrs[f"particles_{kind}"] = sim.model.kind_count(kind)
+                f.attrs[f"particles_{kind}"] = int(np.count_nonzero(kinds_now == KIND_NAMES[kind]))
             f.attrs["steps"] = sim.steps
             f.attrs["time"] = sim.time
             f.attrs["wall_time_s"] = sim.wall_time
@@ -64,6 +67,11 @@ def write_run(sim, path, checkpoint=True, status=None):
                     ds = bg.create_dataset(name, data=data)
                     ds.attrs["units"] = units[name]
                     ds.attrs["shape"] = "[T, K, 4]" if name == "orientation" else "[T, K, 3]"
+                fates = sim.fates()
+                if fates is not None:
+                    ds = bg.create_dataset("fate", data=np.array(fates, dtype=h5py.string_dtype()))
+                    ds.attrs["when"] = sim.time
+                    ds.attrs["meaning"] = "each body's fate at the end of the run (see the case's documentation)"
             if checkpoint:
                 from .checkpoint import write_checkpoint
 

@@ -78,10 +78,14 @@ class UsdWriter:
         if sim.model.body_count:
             rest = sim.model.particle_rest.numpy()[:n]
             body = sim.model.particle_body.numpy()[:n]
+            shapes = getattr(sim, "body_shapes", None)
             for k, name in enumerate(sim.body_names):
-                sel = body == k
-                bodies.append((name, rest[sel], d[sel]))
-        self.begin_arrays(x[wall], d[wall], bodies)
+                if shapes is not None:  # bodies released later (log feeder) have no particle yet
+                    bodies.append((name, shapes[k][0], shapes[k][1]))
+                else:
+                    sel = body == k
+                    bodies.append((name, rest[sel], d[sel]))
+        self.begin_arrays(x[wall], d[wall], bodies, slope_angle=float(sim.attrs.get("slope_angle", 0.0)))
 
     def snapshot(self, sim):
         """Copy what a frame needs from the device (the only part that must wait for the GPU);
@@ -91,9 +95,13 @@ class UsdWriter:
         sel = np.isin(kind, [KIND_NAMES[k] for k in self.kinds])
         fields = {f: getattr(sim.state, FIELDS[f][0]).numpy()[:n][sel] for f in self.fields}
         bs = sim.body_state() if sim.model.body_count else None
+        visible = None
+        if bs is not None:  # a body with no particle (not yet released, or gone through the outflow) is hidden
+            body = sim.model.particle_body.numpy()[:n]
+            visible = np.bincount(body[body >= 0], minlength=sim.model.body_count)[: sim.model.body_count] > 0
         return (self.frame_of(sim.time), sim.state.particle_x.numpy()[:n][sel], sim.model.particle_id.numpy()[:n][sel],
                 sim.model.particle_diameter.numpy()[:n][sel], sim.state.particle_v.numpy()[:n][sel], fields,
-                None if bs is None else bs["position"], None if bs is None else bs["orientation"])
+                None if bs is None else bs["position"], None if bs is None else bs["orientation"], visible)
 
     def write(self, sim):
         """Write the current state as the frame at the simulation's time."""
@@ -122,13 +130,17 @@ class UsdWriter:
             self._write_stage()
 
     # ------------------------------------------------------------------ from arrays
-    def begin_arrays(self, boundary_x, boundary_d, bodies):
-        """bodies: [(name, rest offsets [N, 3], diameters [N])]."""
+    def begin_arrays(self, boundary_x, boundary_d, bodies, slope_angle=0.0):
+        """bodies: [(name, rest offsets [N, 3], diameters [N])]. slope_angle (rad): a scene in a
+        channel frame (x along a bed sloping down by this angle) is shown rotated back to the
+        world by a rotation about y on /World."""
         Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
         os.makedirs(self.dir, exist_ok=True)
         self.body_names = [b[0] for b in bodies]
         st = Usd.Stage.CreateNew(os.path.join(self.dir, "static.usdc"))
-        UsdGeom.Xform.Define(st, "/World")
+        world = UsdGeom.Xform.Define(st, "/World")
+        if slope_angle:
+            world.AddRotateYOp().Set(float(np.degrees(slope_angle)))
         if len(boundary_x):
             pts = UsdGeom.Points.Define(st, "/World/Boundary")
             pts.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(boundary_x, np.float32)))
@@ -150,7 +162,7 @@ class UsdWriter:
             pv.CreatePrimvar(fld, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
         st.GetRootLayer().Save()
 
-    def write_arrays(self, frame, x, ids, widths, velocities, fields, body_position=None, body_orientation=None):
+    def write_arrays(self, frame, x, ids, widths, velocities, fields, body_position=None, body_orientation=None, body_visible=None):
         Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
         if self.frames and frame <= self.frames[-1]:
             raise ValueError(f"frame {frame} is not after the last frame written ({self.frames[-1]})")
@@ -174,6 +186,8 @@ class UsdWriter:
                 q = body_orientation[k]  # x, y, z, w
                 prim.CreateAttribute("xformOp:translate", Sdf.ValueTypeNames.Double3).Set(Gf.Vec3d(*map(float, p)), t)
                 prim.CreateAttribute("xformOp:orient", Sdf.ValueTypeNames.Quatf).Set(Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2])), t)
+                if body_visible is not None:
+                    prim.CreateAttribute("visibility", Sdf.ValueTypeNames.Token).Set("inherited" if body_visible[k] else "invisible", t)
         st.GetRootLayer().Save()
         del st
         os.replace(tmp, name)

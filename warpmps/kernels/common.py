@@ -19,6 +19,13 @@ SMALL_RIGID = wp.constant(4)
 SMALL_WALL = wp.constant(5)
 """Small wall particle (bridge face): acts on rigid particles only, never on water."""
 
+INFLOW = wp.constant(6)
+"""Inflow-buffer particle (soluble moving wall): a wall particle moved at the inflow velocity that
+turns into water when it crosses the release plane (:mod:`.inflow`). Acts as a wall in every sum."""
+REMOVED = wp.constant(7)
+"""A slot whose particle left through the outflow: parked far away, in no sum, and dropped from the
+arrays at the next reordering (:mod:`.outflow`)."""
+
 NO_TRIP = wp.constant(2147483647)
 """Guard key value meaning "no particle tripped the guard"."""
 CAUSE_SHIFT = wp.constant(268435456)
@@ -77,7 +84,7 @@ def is_moving(kind: int):
 @wp.func
 def has_pressure(kind: int):
     """Particles that carry a pressure (fluid, wall, rigid)."""
-    return kind != DUMMY and kind != SMALL_RIGID and kind != SMALL_WALL
+    return kind != DUMMY and kind != SMALL_RIGID and kind != SMALL_WALL and kind != REMOVED
 
 
 @wp.func
@@ -88,7 +95,7 @@ def is_small(kind: int):
 @wp.func
 def is_solid(kind: int):
     """Particles that take part in solid contact (bodies and every kind of boundary)."""
-    return kind != FLUID
+    return kind != FLUID and kind != REMOVED
 
 
 @wp.func
@@ -106,7 +113,7 @@ def sees(kind_i: int, kind_j: int, body_i: int, body_j: int):
     (:mod:`.contact`, :mod:`.friction`), not through MPS pressure, so a log in air is not pushed
     off a wall by the number density the wall gives it.
     """
-    if is_small(kind_i) or is_small(kind_j):
+    if is_small(kind_i) or is_small(kind_j) or kind_i == REMOVED or kind_j == REMOVED:
         return False
     if body_i >= 0 and body_i == body_j:
         return True

@@ -32,7 +32,7 @@ The output is an acceleration a_i = sum_j F_ij / m_i, projected onto the bodies 
 
 import warp as wp
 
-from .common import FLUID, RIGID, SMALL_RIGID, weight
+from .common import FLUID, REMOVED, RIGID, SMALL_RIGID, weight
 
 
 @wp.struct
@@ -54,7 +54,7 @@ def is_body(kind: int):
 @wp.func
 def in_contact(kind_i: int, kind_j: int, body_i: int, body_j: int):
     """i is a body particle and j a boundary particle or a particle of another body."""
-    if not is_body(kind_i) or kind_j == FLUID:
+    if not is_body(kind_i) or kind_j == FLUID or kind_j == REMOVED:
         return False
     if is_body(kind_j) and body_j == body_i:
         return False

@@ -1,11 +1,14 @@
 """Reordering of particle arrays by grid cell, for memory coherence of the neighbour loops.
 
 ``cell_keys`` gives each active particle the linear index of its cell in a (dx, dy, dz) grid
-(periodic wrap of the integer cell coordinates, as a hash grid does); after a radix sort of
+(periodic wrap of the integer cell coordinates, as a hash grid does), and a removed particle
+(outflow) the largest key, so that sorting also compacts: removed slots go to the end; after a radix sort of
 (key, slot) pairs, ``gather_*`` writes out[i] = in[order[i]] for every per-particle array.
 """
 
 import warp as wp
+
+from .common import REMOVED
 
 
 @wp.kernel
@@ -13,6 +16,7 @@ def cell_keys(
     count: wp.array(dtype=wp.int32),
     cell_size: float,
     dims: wp.vec3i,
+    particle_kind: wp.array(dtype=wp.int32),
     particle_x: wp.array(dtype=wp.vec3),
     keys: wp.array(dtype=wp.int32),
     values: wp.array(dtype=wp.int32),
@@ -31,6 +35,8 @@ def cell_keys(
     if cz < 0:
         cz += dims[2]
     keys[i] = (cz * dims[1] + cy) * dims[0] + cx
+    if particle_kind[i] == REMOVED:
+        keys[i] = 2147483647
     values[i] = i
 
 

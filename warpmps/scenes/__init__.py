@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ..config import Case, ConfigError, RunConfig, SolverConfig, field_types, parse_value
-from . import dam_break, floating_log, friction_slide, hydrostatic, log_drop
+from . import bridge, dam_break, floating_log, friction_slide, hydrostatic, log_drop
 
 
 @dataclass
@@ -23,6 +23,9 @@ class Setup:
     diagnostics: list = field(default_factory=list)
     attrs: dict = field(default_factory=dict)
     body_names: list = field(default_factory=list)
+    post_stages: list = field(default_factory=list)  # stages after the commit: inflow, outflow, feeder
+    body_fates: object = None  # callable(sim) -> one string per body, written as /bodies/fate
+    body_shapes: list = None  # per body (rest offsets [N, 3] m, diameters [N] m), for bodies without particles at the start
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ class CaseSpec:
     reference_speed: callable
     build: callable
     scene_solver_defaults: callable = None
+    scene_defaults: dict = None  # scene parameters that differ from the Params defaults (variants of one scene)
 
 
 CASES = {
@@ -51,6 +55,10 @@ CASES = {
     "friction_slide": CaseSpec("friction_slide", friction_slide.DESCRIPTION, friction_slide.Params, friction_slide.SOLVER_DEFAULTS,
                                friction_slide.RUN_DEFAULTS, friction_slide.reference_speed, friction_slide.build,
                                friction_slide.solver_defaults_for),
+    "bridge": CaseSpec("bridge", bridge.DESCRIPTION, bridge.Params, bridge.SOLVER_DEFAULTS, bridge.RUN_DEFAULTS, bridge.reference_speed,
+                       bridge.build, bridge.solver_defaults_for),
+    "bridge_small": CaseSpec("bridge_small", bridge.DESCRIPTION_SMALL, bridge.Params, bridge.SOLVER_DEFAULTS, bridge.RUN_DEFAULTS_SMALL,
+                             bridge.reference_speed, bridge.build, bridge.solver_defaults_for, bridge.SMALL_DEFAULTS),
 }
 
 DEFAULT_CASE = "dam_break"
@@ -81,7 +89,7 @@ def make_case(name: str, overrides: dict | None = None, strings: bool = False, *
     values = dict(overrides or {})
     values.update(kwargs)
     keys = allowed_keys(name)
-    groups = {"scene": {}, "solver": dict(spec.solver_defaults), "run": dict(spec.run_defaults)}
+    groups = {"scene": dict(spec.scene_defaults or {}), "solver": dict(spec.solver_defaults), "run": dict(spec.run_defaults)}
     for key, val in values.items():
         for group, types in keys.items():
             if key in types:

@@ -1,0 +1,139 @@
+"""The bridge scene (issue 4): geometry and inputs of ``bridge``, and a ``bridge_small`` run.
+
+``bridge_small`` (the scene Froude-scaled by 0.4 and shortened, ~8k particles, see
+warpmps/scenes/bridge.py) runs for 3.6 s of model time (about 3 minutes on one CPU core): its feeder starts at 0.51 s, the
+first logs reach the deck at ~1.0 s and pass under it (as in the paper), later ones are held at
+its face from ~2.2 s, and the water upstream rises over the banks. The checks:
+
+- accounting is exact at every output interval: added - removed = change in active particles,
+  and the water mass balance is zero;
+- before the first log reaches the range upstream of the deck, the discharge at the upstream
+  section (x = 0.4 m, at the feeder's upstream side) averages within 5 % of q B, and the Froude number
+  there 1.15 +- 0.1 (averages over the samples of that window: a single sample of a slab of
+  2 d0 fluctuates by ~10 % with the particles crossing it);
+- logs reach the deck, at least one is held there, and the upstream level, averaged over the last
+  0.5 s, stands above its mean before the first log arrived.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warpmps
+from warpmps.config import ConfigError
+from warpmps.scenes import bridge
+
+SMALL_DURATION = 3.6
+
+
+def test_full_bridge_matches_the_paper_scene():
+    """The full case as the paper describes it (BRIEF section 7): built, not run."""
+    case = warpmps.make_case("bridge")
+    setup = warpmps.scenes.build(case, wp.get_device("cpu"))
+    a, m = setup.attrs, setup.model
+    assert a["channel_length"] == pytest.approx(30.0) and a["width"] == pytest.approx(3.0)
+    assert a["depth"] == pytest.approx(1.5) and a["deck_underside"] == pytest.approx(1.7) and a["deck_thickness"] == pytest.approx(0.4)
+    assert a["deck_x"] == pytest.approx(20.0) and a["weir_height"] == pytest.approx(0.2) and a["road_start"] == pytest.approx(10.0)
+    # q = u h = Fr sqrt(g cos(theta) h) h = 6.6 m^2/s (the paper's value, to its two digits)
+    assert a["unit_discharge"] == pytest.approx(6.6, rel=0.01)
+    g = case.solver.gravity
+    assert g[0] / -g[2] == pytest.approx(0.02, rel=1e-9) and math.hypot(*g) == pytest.approx(9.81)
+    n_logs = case.scene.log_count * a["log_particles"]
+    assert 200_000 < m.initial_count + n_logs < 300_000, "the paper's scene has about 250,000 particles"
+    assert {"fluid", "inflow", "wall", "dummy", "small_wall"} <= m.kinds_present
+    assert m.body_count == 28 and len(setup.post_stages) == 3
+    # logs: released 1 / 2.86 s apart, cycling through the 4 lateral points that split the width
+    t = a["release_time"]
+    assert np.allclose(np.diff(t), 1.0 / 2.86)
+    y = state_y = setup.state.body_q.numpy()[:, 1]
+    assert np.allclose(y[:8], [0.375, 1.125, 1.875, 2.625] * 2, atol=1e-6), state_y
+
+
+def test_bridge_stage_list_has_the_emitters_and_hydrostatic_has_none():
+    sim = warpmps.Simulation("bridge_small", device="cpu")
+    assert sim.stages[-3:] == ["inflow", "outflow", "feeder"]
+    assert {"contact", "rigid_sum", "body_pressure"} <= set(sim.stages)
+    sim = warpmps.Simulation("bridge_small", device="cpu", log_count=0)
+    assert "feeder" not in sim.stages and "contact" not in sim.stages, "no logs: no feeder, no rigid stages"
+    hs = warpmps.Simulation("hydrostatic", device="cpu")
+    assert not {"inflow", "outflow", "feeder"} & set(hs.stages)
+
+
+@pytest.mark.parametrize("key,value", [("deck_clearance", 1.4), ("feeder_rate", 0.0), ("d0", 0.6), ("log_count", -1), ("slope", 0.9),
+                                       ("deck_x", 29.5), ("capacity_factor", 0.5)])
+def test_bad_bridge_input_is_rejected_before_any_work(key, value):
+    with pytest.raises(ConfigError, match=key):
+        case = warpmps.make_case("bridge", {key: value})
+        bridge.Geometry(case.scene)
+
+
+@pytest.fixture(scope="module", params=["cpu", pytest.param("cuda:0", marks=pytest.mark.skipif(not wp.is_cuda_available(), reason="no CUDA"))],
+                ids=["cpu", "cuda"])
+def small_run(request):
+    sim = warpmps.Simulation("bridge_small", device=request.param)
+    sim.run(SMALL_DURATION)
+    return sim
+
+
+def test_bridge_small_accounting_is_exact(small_run):
+    sim = small_run
+    added, removed, active = (sim.series_array(k) for k in ("particles_added", "particles_removed", "particles_active"))
+    assert added[-1] > 1000 and removed[-1] > 100, "inflow and outflow both worked"
+    np.testing.assert_array_equal(added - removed, active - active[0])  # exact: integers
+    np.testing.assert_array_equal(sim.series_array("mass_balance"), 0.0)
+    assert active[-1] == sim.particle_count, "after compaction every slot is an active particle"
+
+
+def _before_logs(sim):
+    t = sim.series_array("time")
+    logs = sim.series_array("logs_in_range")
+    first = t[np.argmax(logs > 0)] if np.any(logs > 0) else t[-1]
+    return t, (t >= 0.05) & (t < first), first
+
+
+def test_bridge_small_inflow_discharge_and_froude(small_run):
+    sim = small_run
+    t, pre, first = _before_logs(sim)
+    assert pre.sum() >= 3, f"need samples before the first log arrives (at {first} s)"
+    q_target = sim.attrs["discharge"]
+    q = sim.series_array("discharge")[pre].mean()
+    fr = sim.series_array("froude")[pre].mean()
+    assert abs(q / q_target - 1.0) <= 0.05, f"discharge {q:.3f} m^3/s vs q B = {q_target:.3f}"
+    assert abs(fr - 1.15) <= 0.1, f"Froude number {fr:.3f}"
+
+
+def test_bridge_small_logs_jam_and_raise_the_upstream_level(small_run):
+    sim = small_run
+    t, pre, first = _before_logs(sim)
+    assert np.any(sim.series_array("logs_in_range") > 0), "logs reached the range upstream of the deck"
+    fates = sim.fates()
+    assert "held at the bridge" in fates, fates
+    level = sim.series_array("level_upstream")
+    before = level[pre].mean()
+    after = level[t >= t[-1] - 0.5].mean()
+    # the jam raises the water upstream of the deck; the margin (a quarter of d0) is above the
+    # level's sampling noise before the jam (std of the pre-jam samples, printed on failure)
+    assert after > before + 0.025, f"upstream level {after:.3f} m vs {before:.3f} m before the jam (std {level[pre].std():.3f})"
+    assert np.all(np.isfinite(sim.series_array("deck_force")))
+    assert np.max(np.abs(sim.series_array("deck_force_logs"))) > 0.0, "logs pushed on the deck"
+
+
+def test_bridge_small_run_file_has_the_named_outputs(small_run, tmp_path):
+    import h5py
+
+    path = tmp_path / "bridge_small.h5"
+    small_run.write(path, checkpoint=False)
+    with h5py.File(path, "r") as f:
+        for name in ("level_upstream", "level_downstream", "discharge", "projected_area_ratio", "logs_in_range", "deck_force",
+                     "particles_added", "particles_removed", "particles_active"):
+            assert name in f["series"], name
+        assert f["series/deck_force"].shape[1] == 3 and f["series/deck_force"].attrs["units"] == "N"
+        assert f["series/level_upstream"].attrs["units"] == "m"
+        fates = [s.decode() for s in f["bodies/fate"][...]]
+        assert len(fates) == small_run.model.body_count and set(fates) <= set(bridge.FATES)
+        assert f["bodies/position"].shape[1:] == (small_run.model.body_count, 3)
+        assert f["bodies/orientation"].shape[1:] == (small_run.model.body_count, 4)

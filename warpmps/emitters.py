@@ -1,0 +1,111 @@
+"""Scene stages that add or remove particles, run after the commit of each step (on the device,
+inside the captured step): the soluble-moving-wall inflow, the outflow and the log feeder.
+
+Each is a small object with ``stage(solver) -> Stage``; a scene lists the ones it needs in
+``Setup.post_stages`` and a scene without inflow, outflow or logs to feed has none of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from . import ops
+from .kernels import feeder, inflow, outflow
+from .model import KIND_NAMES
+from .solver import Stage
+
+
+class Inflow:
+    """Soluble moving wall (kernels/inflow.py): the scene's ``inflow`` particles move at
+    ``velocity`` (m/s, along +x); those crossing x = release_x (m) become water and are replaced
+    one ``buffer_length`` (m) upstream."""
+
+    def __init__(self, release_x, buffer_length, velocity):
+        self.release_x = float(release_x)
+        self.buffer_length = float(buffer_length)
+        self.velocity = tuple(float(v) for v in velocity)
+
+    def stage(self, solver):
+        m, s = solver.model, solver.state
+        self._count_before = wp.zeros(1, dtype=wp.int32, device=m.device)
+        return Stage("inflow", lambda: ops.launch_inflow(m, s, solver.guard_key, self._count_before, self.release_x, self.buffer_length,
+                                                         self.velocity), [inflow])
+
+
+class Outflow:
+    """Removal (kernels/outflow.py) of water particles and whole logs past x_out (m) that have
+    fallen below z_out (m), or have gone past x_far or upstream of x_back, outside
+    y_lo <= y <= y_hi or below z_floor (m)."""
+
+    def __init__(self, x_out, z_out, x_far=None, x_back=None, y_lo=None, y_hi=None, z_floor=None):
+        self.x_out, self.z_out = float(x_out), float(z_out)
+        self.x_far = float(x_far) if x_far is not None else 1.0e30
+        self.x_back = float(x_back) if x_back is not None else -1.0e30
+        self.y_lo = float(y_lo) if y_lo is not None else -1.0e30
+        self.y_hi = float(y_hi) if y_hi is not None else 1.0e30
+        self.z_floor = float(z_floor) if z_floor is not None else -1.0e30
+
+    def stage(self, solver):
+        m, s = solver.model, solver.state
+        return Stage("outflow", lambda: ops.launch_outflow(m, s, solver.guard_key, self.x_out, self.z_out, self.x_far, self.x_back,
+                                                           self.y_lo, self.y_hi, self.z_floor), [outflow])
+
+
+class LogFeeder:
+    """Releases body k at release_time[k] (s) with the pose release_q[k] (centre of mass (m) and
+    quaternion x, y, z, w) and velocity release_v[k] (m/s), its particles from ``shape``
+    (kernels/feeder.py). The bodies exist in the model from the start, with no particle until
+    released. A release waits while another body is in the log's footprint, and is lifted by
+    how far the water there stands above ``surface_ref`` (m; None: never lifted)."""
+
+    def __init__(self, shape, release_time, release_q, release_v, surface_ref=None):
+        from .bodies import body_mass_properties
+
+        self.shape = shape
+        _, com, _, _ = body_mass_properties(shape)
+        self.rest = (shape.points - com).astype(np.float32)
+        self.kinds = np.array([KIND_NAMES[str(k)] for k in shape.kinds], np.int32)
+        self.diameters = shape.diameters.astype(np.float32)
+        self.release_time = np.asarray(release_time, np.float64)
+        self.release_q = np.asarray(release_q, np.float32).reshape(-1, 7)
+        self.release_v = np.asarray(release_v, np.float32).reshape(-1, 3)
+        self.surface_ref = 1.0e30 if surface_ref is None else float(surface_ref)
+        # footprint half-extents (x, y) of each log at its release pose, and the depth of its lowest
+        # particle below the centre of mass (z), each grown by one particle diameter
+        from .bodies import quat_to_matrix
+
+        ext = []
+        dmax = float(np.max(self.diameters))
+        for q in self.release_q.astype(np.float64):
+            r = self.rest.astype(np.float64) @ quat_to_matrix(q[3:] / np.linalg.norm(q[3:])).T
+            ext.append([np.abs(r[:, 0]).max() + dmax, np.abs(r[:, 1]).max() + dmax, -r[:, 2].min() + dmax])
+        self.release_extent = np.asarray(ext, np.float32).reshape(-1, 3)
+        order = np.argsort(self.release_time, kind="stable")
+        if np.any(order != np.arange(len(order))):
+            raise ValueError("release_time must be sorted (s): the feeder releases bodies in index order")
+
+    @property
+    def particles_per_body(self):
+        return len(self.kinds)
+
+    def stage(self, solver):
+        m, s = solver.model, solver.state
+        dev = m.device
+        self._arrays = dict(
+            release_time=wp.array(self.release_time, dtype=wp.float64, device=dev),
+            release_q=wp.array(self.release_q, dtype=wp.transform, device=dev),
+            release_v=wp.array(self.release_v, dtype=wp.vec3, device=dev),
+            release_extent=wp.array(self.release_extent, dtype=wp.vec3, device=dev),
+            template_kind=wp.array(self.kinds, dtype=wp.int32, device=dev),
+            template_diameter=wp.array(self.diameters, dtype=float, device=dev),
+            template_rest=wp.array(self.rest, dtype=wp.vec3, device=dev),
+        )
+        self._feed = wp.zeros(4, dtype=wp.int32, device=dev)
+        self._probe_top = wp.zeros(1, dtype=float, device=dev)
+        self._probe_blocked = wp.zeros(1, dtype=wp.int32, device=dev)
+        a = self._arrays
+        return Stage("feeder", lambda: ops.launch_feeder(m, s, solver.guard_key, a["release_time"], a["release_q"], a["release_v"],
+                                                         a["release_extent"], self.surface_ref, a["template_kind"], a["template_diameter"],
+                                                         a["template_rest"], float(self.shape.density), self._probe_top, self._probe_blocked,
+                                                         self._feed), [feeder])
