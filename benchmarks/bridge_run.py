@@ -31,6 +31,7 @@ def main():
     ap.add_argument("--out", default="out/bridge")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--print-every", type=int, default=10, help="print every k-th output")
+    ap.add_argument("--max-wall", type=float, default=None, help="stop (and write what was run) after this many wall seconds")
     args = ap.parse_args()
     overrides = dict(kv.split("=", 1) for kv in args.set)
     case = warpmps.make_case(args.case, overrides, strings=True)
@@ -48,7 +49,12 @@ def main():
     start = time.perf_counter()
     count = [0]
 
+    class OutOfTime(Exception):
+        pass
+
     def on_output(s):
+        if args.max_wall is not None and time.perf_counter() - start > args.max_wall:
+            raise OutOfTime()
         count[0] += 1
         if count[0] % args.print_every == 0:
             i = len(s.series["time"]) - 1
@@ -56,7 +62,11 @@ def main():
                   f"up={s.series['level_upstream'][i]:.3f} down={s.series['level_downstream'][i]:.3f} Q={s.series['discharge'][i]:.2f} "
                   f"ratio={s.series['projected_area_ratio'][i]:.3f} logs={int(s.series['logs_in_range'][i])}", flush=True)
 
-    trip = sim.run(duration, raise_on_trip=False, on_output=on_output)
+    try:
+        trip = sim.run(duration, raise_on_trip=False, on_output=on_output)
+    except OutOfTime:
+        trip = None
+        print(f"stopped at t = {sim.time:.3f} s: --max-wall {args.max_wall} s reached", flush=True)
     wp.synchronize_device(dev)
     wall = time.perf_counter() - start
     sim.write(os.path.join(args.out, f"{args.case}.h5"), checkpoint=False)

@@ -63,12 +63,12 @@ def test_bridge_stage_list_has_the_emitters_and_hydrostatic_has_none():
     assert not {"inflow", "outflow", "feeder"} & set(hs.stages)
 
 
-@pytest.mark.parametrize("key,value", [("deck_clearance", 1.4), ("feeder_rate", 0.0), ("d0", 0.6), ("log_count", -1), ("slope", 0.9),
-                                       ("deck_x", 29.5), ("capacity_factor", 0.5)])
-def test_bad_bridge_input_is_rejected_before_any_work(key, value):
+@pytest.mark.parametrize("case,key,value", [("bridge", "deck_clearance", 1.4), ("bridge", "feeder_rate", 0.0), ("bridge_small", "d0", 0.25),
+                                            ("bridge", "log_count", -1), ("bridge", "slope", 0.9), ("bridge", "deck_x", 29.5),
+                                            ("bridge", "capacity_factor", 0.5), ("bridge", "d0", 0.0)])
+def test_bad_bridge_input_is_rejected_before_any_work(case, key, value):
     with pytest.raises(ConfigError, match=key):
-        case = warpmps.make_case("bridge", {key: value})
-        bridge.Geometry(case.scene)
+        warpmps.make_case(case, {key: value})
 
 
 @pytest.fixture(scope="module", params=["cpu", pytest.param("cuda:0", marks=pytest.mark.skipif(not wp.is_cuda_available(), reason="no CUDA"))],

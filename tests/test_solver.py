@@ -3,11 +3,16 @@
 import math
 
 import h5py
+import pathlib
+import sys
+
 import numpy as np
 import pytest
 import warp as wp
 
 import warpmps
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from warpmps.config import SOUND_COURANT_BOUND
 
 
@@ -148,3 +153,25 @@ def test_cpu_and_cuda_agree_and_graph_is_captured():
     # speed maximum; after ~100 steps positions agree to a small fraction of d0
     assert np.max(np.abs(x_cpu - x_gpu)) < 1e-3 * 0.02
     assert np.allclose(f_cpu, f_gpu, atol=1e-3 * 0.02)
+
+
+_RECORDED = pathlib.Path(__file__).resolve().parent / "data" / "agreement_cuda.npz"
+
+
+@pytest.mark.skipif(not _RECORDED.exists(), reason="no recorded CUDA run (benchmarks/agreement.py on a GPU machine)")
+@pytest.mark.parametrize("name", ["dam_break", "log_drop", "bridge_small"])
+def test_cpu_matches_recorded_cuda_run(name):
+    """A CPU run against the same run recorded on CUDA (tests/agreement_cases.py), where the GPU
+    machine's Warp has no CPU device. Float tolerance: same kernels, different compilers (FMA
+    contraction) and atomic summation order; over ~100 steps positions agree to a small fraction
+    of d0 (1e-3 d0), and the recorded run must have been replayed from CUDA graphs."""
+    import agreement_cases
+
+    rec = np.load(_RECORDED)
+    cpu = agreement_cases.run(name, "cpu")
+    assert bool(rec[f"{name}/graphs"]), "the CUDA run was not replayed from a CUDA graph"
+    assert abs(int(rec[f"{name}/steps"]) - int(cpu["steps"])) <= 1
+    np.testing.assert_array_equal(rec[f"{name}/ids"], cpu["ids"])
+    d0 = 0.02 if name == "dam_break" else 0.1
+    err = np.max(np.abs(rec[f"{name}/x"] - cpu["x"]))
+    assert err < 1e-3 * d0, f"{name}: CPU and CUDA positions differ by {err:.3g} m (card {rec['meta/card']}, warp {rec['meta/warp']})"

@@ -6,5 +6,6 @@ from .config import Case, ConfigError, RunConfig, SolverConfig  # noqa: E402
 from .scenes import case_names, make_case  # noqa: E402
 from .simulation import Simulation  # noqa: E402
 from .solver import GuardTrip  # noqa: E402
+from . import stability, study  # noqa: E402,F401  (warpmps.study.error_vs_runtime, warpmps.stability.run_all)
 
 __all__ = ["Case", "ConfigError", "GuardTrip", "RunConfig", "Simulation", "SolverConfig", "case_names", "make_case", "__version__"]

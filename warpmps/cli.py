@@ -4,6 +4,8 @@
     warpmps run [CASE] [--device cpu|cuda] [--out DIR] [--duration S] [--d0 M] [--set KEY=VALUE ...] [--quiet]
                 [--no-usd] [--fps N] [--frames] [--restart FILE] [--checkpoint-interval S]
     warpmps export-usd RUN.h5 [--out FILE] [--fps N]
+    warpmps study error-vs-runtime CASE --d0 A,B,C [--device cpu|cuda] [--out DIR] [--duration S] [--set KEY=VALUE ...]
+    warpmps study stability [--out DIR] [--device cpu|cuda] [--quick]
 """
 
 from __future__ import annotations
@@ -48,6 +50,9 @@ def _parser():
     e.add_argument("--out", default=None, help="the USD file (default: beside the run file, CASE.usdc)")
     e.add_argument("--fps", type=float, default=None, help="frame rate (default: from the frame times)")
     e.add_argument("--usd-kinds", default="fluid", metavar="K1,K2", help="particle kinds shown as water points (default: fluid)")
+    from .study import add_parser as add_study_parser
+
+    add_study_parser(sub)  # warpmps study error-vs-runtime CASE --d0 A,B,C ... | warpmps study stability ...
     return p
 
 
@@ -131,6 +136,10 @@ def main(argv=None):
     args = _parser().parse_args(argv)
     if args.command == "export-usd":
         return export_usd(args)
+    if args.command == "study":
+        from .study import main as study_main
+
+        return study_main(args)
     if args.command == "cases":
         for name, spec in scenes.CASES.items():
             print(f"{name:14s} {spec.description}")

@@ -35,14 +35,13 @@ import csv
 import math
 import os
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .config import SOUND_COURANT_BOUND, ConfigError, SolverConfig
 
 _MOVING = (0, 3, 4)  # fluid, rigid, small_rigid (warpmps.model.KIND_NAMES)
-_BODY = (3, 4)
 _SOLID_FIXED = (1, 2, 5)  # wall, dummy, small_wall
 
 COLUMNS = ["name", "outcome", "expected", "as_expected", "max_speed", "mass_drift", "energy_drift", "nonfinite", "particles",
@@ -64,7 +63,6 @@ class Result:
     sim_time: float = 0.0
     wall_s: float = 0.0
     note: str = ""
-    extra: dict = field(default_factory=dict)
 
     @property
     def as_expected(self) -> bool:

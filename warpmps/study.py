@@ -141,10 +141,11 @@ def _precheck(c):
 
         a = max(1, round(c.scene.column_width / c.scene.d0)) * c.scene.d0
         te, _ = martin_moyce()
-        t_need = te[(te >= 0.8) & (te <= 3.3)].max() * math.sqrt(a / (2.0 * g))
+        T_last = float(te[(te >= 0.8) & (te <= 3.3)].max())
+        t_need = T_last * math.sqrt(a / (2.0 * g))
         if dur < t_need - 1e-12:
-            raise ConfigError(f"dam_break: duration = {dur:g} s ends before the last compared point T = 3.3 "
-                              f"(t = {t_need:.4g} s for a = {a:g} m): allowed [{t_need:.4g}, inf) s")
+            raise ConfigError(f"dam_break: duration = {dur:g} s ends before the last compared point of Martin & Moyce, "
+                              f"T = {T_last:.4g} (t = {t_need:.4g} s for a = {a:g} m): allowed [{t_need:.4g}, inf) s")
     if c.name == "friction_slide":
         if dur < 0.3:
             raise ConfigError(f"friction_slide: duration = {dur:g} s: the acceleration is fitted over t >= 0.2 s; allowed [0.3, inf) s")

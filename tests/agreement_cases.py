@@ -1,0 +1,33 @@
+"""Small runs whose results a CPU and a CUDA device must agree on (within float tolerance).
+
+The GPU machines used for development carry a Warp build without a CPU device, so the CUDA side
+is recorded there by ``benchmarks/agreement.py`` into ``tests/data/agreement_cuda.npz`` and
+compared here with a fresh CPU run (tests/test_solver.py::test_cpu_matches_recorded_cuda_run).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import warpmps
+
+CASES = {
+    # name: (case, overrides, duration s)
+    "dam_break": ("dam_break", {"d0": 0.02, "reorder_interval": 0}, 0.01),
+    "log_drop": ("log_drop", {"reorder_interval": 0}, 0.05),
+    "bridge_small": ("bridge_small", {"feeder_start": 0.0, "reorder_interval": 0}, 0.05),
+}
+
+
+def run(name, device):
+    case, overrides, duration = CASES[name]
+    sim = warpmps.Simulation(case, device=device, **overrides)
+    sim.run(duration)
+    order = np.argsort(sim.ids())
+    out = {"steps": np.array(sim.steps), "x": sim.positions()[order], "ids": sim.ids()[order],
+           "graphs": np.array(bool(sim.solver.uses_graphs and sim.solver._graphs))}
+    for key, val in sim.series.items():
+        out[f"series/{key}"] = np.asarray(val, np.float64)
+    if sim.model.body_count:
+        out["body_q"] = sim.state.body_q.numpy()[: sim.model.body_count]
+    return out
