@@ -18,7 +18,7 @@ agree)
   tail -2 "$OUT/agree.log"
   ;;
 tests)
-  timeout ${T_TESTS:-420} python3 -m pytest -q -ra -x --durations=15 -k "cuda" tests > "$OUT/pytest_cuda.log" 2>&1
+  timeout ${T_TESTS:-420} python3 -m pytest -q -ra --durations=15 -k "cuda" ${TESTS:-tests} > "$OUT/pytest_cuda.log" 2>&1
   echo "rc=$?" >> "$OUT/pytest_cuda.log"
   tail -25 "$OUT/pytest_cuda.log"
   ;;
