@@ -53,6 +53,23 @@ def test_full_bridge_matches_the_paper_scene():
     assert np.allclose(y[:8], [0.375, 1.125, 1.875, 2.625] * 2, atol=1e-6), state_y
 
 
+def test_feeder_jitter_is_seeded_and_bounded():
+    def poses(**kw):
+        setup = warpmps.scenes.build(warpmps.make_case("bridge_small", log_count=8, **kw), wp.get_device("cpu"))
+        return setup.state.body_q.numpy()[:8].astype(np.float64), setup.attrs["width"]
+
+    plain, width = poses()
+    a, _ = poses(jitter_position=0.1, jitter_yaw=20.0, seed=3)
+    b, _ = poses(jitter_position=0.1, jitter_yaw=20.0, seed=3)
+    c, _ = poses(jitter_position=0.1, jitter_yaw=20.0, seed=4)
+    assert np.array_equal(a, b) and not np.array_equal(a, c), "the seed fixes the jitter"
+    shift = np.abs(a[:, :2] - plain[:, :2])
+    assert np.all(shift <= 0.1 * 0.4 + 1e-6) and np.any(shift > 0.0), "position jitter within +-jitter_position (x scale 0.4)"
+    yaw = 2.0 * np.degrees(np.arctan2(a[:, 5], a[:, 6]))  # rotation about z: q = (0, 0, sin(psi/2), cos(psi/2))
+    assert np.all(np.abs(yaw) <= 20.0 + 1e-4) and np.any(np.abs(yaw) > 1.0)
+    assert np.allclose(a[:, 3:5], 0.0, atol=1e-7), "yaw only"
+
+
 def test_bridge_stage_list_has_the_emitters_and_hydrostatic_has_none():
     sim = warpmps.Simulation("bridge_small", device="cpu")
     assert sim.stages[-3:] == ["inflow", "outflow", "feeder"]

@@ -9,6 +9,8 @@ import warpmps
 CASES = [
     ("dam_break", dict(d0=0.01, duration=0.06, output_interval=0.01, reorder_interval=50)),  # water, reorders across the restart
     ("friction_slide", dict(length=2.0, width=1.0, duration=0.12, output_interval=0.02)),  # a body in contact
+    # inflow, outflow, compaction and the feeder across the restart: logs released at 0.19 s and 0.41 s (model time)
+    ("bridge_small", dict(duration=0.5, output_interval=0.05, feeder_start=0.3, log_count=2)),
 ]
 
 
