@@ -24,7 +24,7 @@ def run(name, device):
     sim = warpmps.Simulation(case, device=device, **overrides)
     sim.run(duration)
     order = np.argsort(sim.ids())
-    out = {"steps": np.array(sim.steps), "x": sim.positions()[order], "ids": sim.ids()[order],
+    out = {"steps": np.array(sim.steps), "x": sim.positions()[order], "ids": sim.ids()[order], "capacity": np.array(sim.model.capacity),
            "graphs": np.array(bool(sim.solver.uses_graphs and sim.solver._graphs))}
     for key, val in sim.series.items():
         out[f"series/{key}"] = np.asarray(val, np.float64)

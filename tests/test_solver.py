@@ -173,5 +173,14 @@ def test_cpu_matches_recorded_cuda_run(name):
     assert abs(int(rec[f"{name}/steps"]) - int(cpu["steps"])) <= 1
     np.testing.assert_array_equal(rec[f"{name}/ids"], cpu["ids"])
     d0 = 0.02 if name == "dam_break" else 0.1
-    err = np.max(np.abs(rec[f"{name}/x"] - cpu["x"]))
+    x_rec, x_cpu = rec[f"{name}/x"], cpu["x"]
+    new = cpu["ids"] >= int(cpu["capacity"])  # particles created during the run (inflow, feeder): ids follow the atomic order
+    if np.any(new):  # compare those as sets of positions, ordered by their lattice cell (d0 / 2)
+        def canonical(x):
+            k = np.floor(x / (0.5 * d0) + 0.5).astype(np.int64)
+            return x[np.lexsort(k.T[::-1])]
+
+        x_rec = np.concatenate([x_rec[~new], canonical(x_rec[new])])
+        x_cpu = np.concatenate([x_cpu[~new], canonical(x_cpu[new])])
+    err = np.max(np.abs(x_rec - x_cpu))
     assert err < 1e-3 * d0, f"{name}: CPU and CUDA positions differ by {err:.3g} m (card {rec['meta/card']}, warp {rec['meta/warp']})"
