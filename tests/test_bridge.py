@@ -53,6 +53,27 @@ def test_full_bridge_matches_the_paper_scene():
     assert np.allclose(y[:8], [0.375, 1.125, 1.875, 2.625] * 2, atol=1e-6), state_y
 
 
+def test_piers_stand_under_the_deck_and_displace_the_water():
+    """piers=2 (the paper's outlook): wall particles under the deck at y = W/3 and 2W/3, no water there."""
+    d = 0.1
+    base = warpmps.scenes.build(warpmps.make_case("bridge_small"), wp.get_device("cpu"))
+    piers = warpmps.scenes.build(warpmps.make_case("bridge_small", piers=2), wp.get_device("cpu"))
+    a = piers.attrs
+    for setup, expect in ((base, False), (piers, True)):
+        m, x = setup.model, setup.state.particle_x.numpy()[: setup.model.initial_count]
+        kind = m.particle_kind.numpy()[: m.initial_count]
+        under = (x[:, 0] > a["deck_x"]) & (x[:, 0] < a["deck_x"] + a["deck_length"]) & (x[:, 2] > 0) & (x[:, 2] < a["deck_underside"])
+        inside = (x[:, 1] > 0) & (x[:, 1] < a["width"])
+        wall_y = np.unique(np.round(x[under & inside & (kind == 1), 1], 4))
+        if not expect:
+            assert len(wall_y) == 0, "no piers by default"
+            continue
+        # one lattice column (pier_width 0.3 m x 0.4 = 1.2 d0 -> 1 column) nearest each centre line W/3, 2W/3
+        assert len(wall_y) == 2 and np.allclose(np.sort(wall_y), [a["width"] / 3, 2 * a["width"] / 3], atol=0.5 * d + 1e-6), wall_y
+        water_y = np.round(x[under & (kind == 0), 1], 4)
+        assert not np.isin(water_y, wall_y).any(), "water where a pier stands"
+
+
 def test_feeder_jitter_is_seeded_and_bounded():
     def poses(**kw):
         setup = warpmps.scenes.build(warpmps.make_case("bridge_small", log_count=8, **kw), wp.get_device("cpu"))

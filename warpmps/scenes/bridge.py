@@ -262,9 +262,12 @@ def classify(g: Geometry, p: Params):
     weir = in_channel & (X >= g.L - g.weir_t) & (X < g.L) & (Z >= 0) & (Z < g.weir_h)
     deck = (X >= g.deck_x) & (X < g.deck_x + g.deck_len) & (Z >= g.deck_z0) & (Z < g.deck_z0 + g.deck_t) & (Y >= y_lo + layers * d) & (Y < y_hi - layers * d)
     piers = np.zeros_like(deck)
+    n_w = int(round(g.pier_w / d))
+    iy = np.floor(Y / d + 1e-6).astype(int)  # lattice column of each cell centre
     for k in range(p.piers):
         yc = g.W * (k + 1) / (p.piers + 1)
-        piers |= in_channel & (X >= g.deck_x) & (X < g.deck_x + g.deck_len) & (Z >= 0) & (Z < g.deck_z0) & (np.abs(Y - yc) < 0.5 * g.pier_w)
+        i0 = int(round(yc / d - 0.5 * n_w))  # the n_w lattice columns centred nearest yc
+        piers |= in_channel & (X >= g.deck_x) & (X < g.deck_x + g.deck_len) & (Z >= 0) & (Z < g.deck_z0) & (iy >= i0) & (iy < i0 + n_w)
     klass[open_] = 1
     klass[solid] = 2
     klass[weir | piers] = 2
