@@ -28,7 +28,7 @@ bridge)
   tail -8 "$OUT/bridge.log" | cut -c1-600
   ;;
 bench)
-  timeout ${T_BENCH:-300} python3 benchmarks/throughput.py --device cuda --particles ${SIZES:-250000 1000000 4000000 16000000} --steps 100 --stages --json "$OUT/throughput.json" > "$OUT/throughput.log" 2>&1
+  timeout ${T_BENCH:-300} python3 benchmarks/throughput.py --device cuda --particles ${SIZES:-250000 1000000 4000000 16000000} --steps 100 --stages --cell-fraction ${CELL_FRACTIONS:-1.0 0.5} --json "$OUT/throughput.json" > "$OUT/throughput.log" 2>&1
   tail -4 "$OUT/throughput.log" | cut -c1-300
   timeout ${T_VAL:-200} python3 benchmarks/validation_runs.py --device cuda --dam-break 20 40 80 --out "$OUT/val" > "$OUT/val.log" 2>&1
   tail -3 "$OUT/val.log" | cut -c1-400

@@ -20,12 +20,13 @@ import warp as wp
 import warpmps
 
 
-def build(n_fluid, device):
+def build(n_fluid, device, cell_fraction=1.0):
     # dam_break_3d: column a x W x 2a; with W = a the fluid holds 2 (a/d0)^3 particles
     d0 = 0.01
     na = max(4, round((n_fluid / 2.0) ** (1.0 / 3.0)))
     a = na * d0
-    return warpmps.Simulation("dam_break_3d", device=device, d0=d0, column_width=a, width=a, reorder_interval=0)
+    return warpmps.Simulation("dam_break_3d", device=device, d0=d0, column_width=a, width=a, reorder_interval=0,
+                              grid_cell_fraction=cell_fraction)
 
 
 def main():
@@ -35,10 +36,12 @@ def main():
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--stages", action="store_true")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--cell-fraction", type=float, nargs="+", default=[1.0],
+                    help="hash-grid cell size / query radius; several values compare them in one run")
     args = ap.parse_args()
     rows = []
-    for n in args.particles:
-        sim = build(n, args.device)
+    for n, frac in [(n, f) for n in args.particles for f in args.cell_fraction]:
+        sim = build(n, args.device, frac)
         dev = sim.device
         sim.solver.time_end.fill_(1e9)
         sim.solver.simulate(64 + 8 + 1 if dev.is_cuda else 2)  # compile, capture the graphs
@@ -51,7 +54,7 @@ def main():
         total = sim.particle_count
         row = {"device": str(dev), "card": dev.name if dev.is_cuda else "cpu", "warp": wp.config.version, "particles": total,
                "fluid": sim.model.kind_count("fluid"), "steps": args.steps, "seconds": el,
-               "particle_steps_per_s": total * args.steps / el, "ms_per_step": 1e3 * el / args.steps}
+               "particle_steps_per_s": total * args.steps / el, "ms_per_step": 1e3 * el / args.steps, "cell_fraction": frac}
         if args.stages:
             br = {}
             for st in sim.solver._stages:

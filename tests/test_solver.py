@@ -138,6 +138,20 @@ def test_reorder_preserves_particles_and_dynamics(device):
     assert np.max(np.abs(xa - xb)) < 1e-3 * 0.02
 
 
+def test_smaller_grid_cells_give_the_same_dynamics(device):
+    """grid_cell_fraction = 0.5 (5 x 5 x 5 cells per query) finds the same neighbours in another
+    order: the same run to float32 round-off (same bound and reason as the reordering test)."""
+    runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, grid_cell_fraction=f) for f in (1.0, 0.5)]
+    for sim in runs:
+        sim.run(0.02)
+    a, b = runs
+    assert b.solver.cell_size == pytest.approx(0.5 * a.solver.cell_size)
+    assert a.steps == b.steps
+    xa = a.positions()[np.argsort(a.ids())]
+    xb = b.positions()[np.argsort(b.ids())]
+    assert np.max(np.abs(xa - xb)) < 1e-3 * 0.02
+
+
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")
 def test_cpu_and_cuda_agree_and_graph_is_captured():
     runs = {}

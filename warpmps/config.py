@@ -94,6 +94,9 @@ class SolverConfig:
             mu gamma pi = 0.157 with the defaults (the paper's value).
         reorder_interval: reorder particle arrays by cell every this many steps (0: never).
         grid_dim: hash-grid size per axis (cells).
+        grid_cell_fraction: hash-grid cell size as a fraction of the largest query radius, in
+            [0.25, 1]: 1 visits 3 x 3 x 3 cells per query, 0.5 visits 5 x 5 x 5 smaller ones
+            (fewer candidates to test; see benchmarks/throughput.py --cell-fraction).
     """
 
     eos: str = "linear"
@@ -128,6 +131,7 @@ class SolverConfig:
     friction_gamma: float = 0.2
     reorder_interval: int = 200
     grid_dim: int = 128
+    grid_cell_fraction: float = 1.0
 
     def __post_init__(self):
         check_choice("eos", self.eos, ("linear", "tait"))
@@ -171,6 +175,7 @@ class SolverConfig:
         check_range("friction_gamma", self.friction_gamma, 0.0, 1.0, lo_open=True)
         check_range("reorder_interval", self.reorder_interval, 0, None)
         check_range("grid_dim", self.grid_dim, 8, 1024)
+        check_range("grid_cell_fraction", self.grid_cell_fraction, 0.25, 1.0)
 
     def check_time_step(self, d0: float, sound_speed: float):
         """Reject a fixed dt above the stability bound 0.25 d0 / c."""

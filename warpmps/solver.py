@@ -119,8 +119,9 @@ class Solver:
 
         self.grid = wp.HashGrid(cfg.grid_dim, cfg.grid_dim, cfg.grid_dim, device=dev)
         self.grid.reserve(cap)
-        # Cell size: the largest radius any pass queries, so a query visits 3x3x3 cells.
-        self.cell_size = max(model.params.query_radius, model.params.lap_query_radius)
+        # Cell size: the largest radius any pass queries (times grid_cell_fraction), so a query
+        # visits 3x3x3 cells (or 5x5x5 at one half).
+        self.cell_size = cfg.grid_cell_fraction * max(model.params.query_radius, model.params.lap_query_radius)
 
         ts = TimestepParams()
         ts.fixed = 1 if cfg.dt_mode == "fixed" else 0
