@@ -20,6 +20,7 @@ import numpy as np
 import warp as wp
 
 import warpmps
+from warpmps.cli import parse_sets
 from warpmps.kernels import channel_gauges, deck_force, reorder
 
 
@@ -33,7 +34,7 @@ def main():
     ap.add_argument("--print-every", type=int, default=10, help="print every k-th output")
     ap.add_argument("--max-wall", type=float, default=None, help="stop (and write what was run) after this many wall seconds")
     args = ap.parse_args()
-    overrides = dict(kv.split("=", 1) for kv in args.set)
+    overrides = parse_sets(args.set)
     case = warpmps.make_case(args.case, overrides, strings=True)
     os.makedirs(args.out, exist_ok=True)
     t_build = time.perf_counter()

@@ -56,6 +56,17 @@ def _parser():
     return p
 
 
+def parse_sets(items):
+    """``--set KEY=VALUE`` items -> {key: text} (values parsed later by each field's type)."""
+    overrides = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r} must be KEY=VALUE")
+        k, v = item.split("=", 1)
+        overrides[k.strip()] = v.strip()
+    return overrides
+
+
 def frame_step(output_interval, fps=None):
     """(frames per second, samples per frame): every k-th sample is a frame, k >= 1 an integer."""
     if fps is None:
@@ -147,12 +158,7 @@ def main(argv=None):
 
     # --- validate everything before any work
     try:
-        overrides = {}
-        for item in args.set:
-            if "=" not in item:
-                raise ConfigError(f"--set {item!r} must be KEY=VALUE")
-            k, v = item.split("=", 1)
-            overrides[k.strip()] = v.strip()
+        overrides = parse_sets(args.set)
         if args.d0 is not None:
             overrides["d0"] = str(args.d0)
         saved = {}

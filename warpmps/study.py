@@ -398,12 +398,9 @@ def main(args):
             print(f"warpmps: wrote {os.path.join(args.out, 'stability.csv')} and stability.md", file=sys.stderr)
             bad = [r["name"] for r in rows if not r["as_expected"]]
             return 1 if bad else 0
-        overrides = {}
-        for item in args.set:
-            if "=" not in item:
-                raise ConfigError(f"--set {item!r} must be KEY=VALUE")
-            k, v = item.split("=", 1)
-            overrides[k.strip()] = v.strip()
+        from .cli import parse_sets
+
+        overrides = parse_sets(args.set)
         if args.duration is not None:
             overrides["duration"] = str(args.duration)
         if "d0" in overrides:
