@@ -4,14 +4,16 @@
 #   PHASE=tests   the test suite's CUDA variants (pytest -k cuda)
 #   PHASE=bridge  the bridge case, 10 s simulated (benchmarks/bridge_run.py)
 #   PHASE=bench   throughput 0.25M-16M (benchmarks/throughput.py) and the finer dam-break runs
+#   PHASE=compare throughput of this checkout against an older package in $BASELINE (PYTHONPATH), on
+#                 the dam-break block ($SIZES) and the bridge case, with stage breakdowns, in one file
+#   PHASE=hydro   the hydrostatic case over resolutions ($HYDRO_D0) and sound Courant numbers ($HYDRO_CS):
+#                 how much its probes depend on the round-off path
 # Run from the project root with warp importable.
 set -u
 OUT=${OUT:-out/gpu}
 PHASE=${PHASE:-tests}
 mkdir -p "$OUT"
-nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader > "$OUT/card.txt" 2>&1
-python3 -c "import warp; print(warp.config.version)" > "$OUT/warp_version.txt" 2>&1
-date -u > "$OUT/date_$PHASE.txt"
+{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; python3 -c "import warp; print('warp', warp.config.version)"; date -u; } >> "$OUT/env.txt" 2>&1
 case "$PHASE" in
 agree)
   timeout ${T_AGREE:-120} python3 benchmarks/agreement.py --device cuda --out "$OUT/agreement_cuda.npz" > "$OUT/agree.log" 2>&1
@@ -32,5 +34,20 @@ bench)
   tail -4 "$OUT/throughput.log" | cut -c1-300
   timeout ${T_VAL:-200} python3 benchmarks/validation_runs.py --device cuda --dam-break 20 40 80 --out "$OUT/val" > "$OUT/val.log" 2>&1
   tail -3 "$OUT/val.log" | cut -c1-400
+  ;;
+compare)
+  for frac in ${CELL_FRACTIONS:-1.0 0.5}; do
+    [ -n "${BASELINE:-}" ] && PYTHONPATH=$BASELINE:${PYTHONPATH:-} timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label baseline --particles ${SIZES:-1000000} --steps 100 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
+    timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label new --particles ${SIZES:-1000000} --steps 100 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
+    [ -n "${BASELINE:-}" ] && PYTHONPATH=$BASELINE:${PYTHONPATH:-} timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label baseline --case bridge --steps 200 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
+    timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label new --case bridge --steps 200 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
+  done
+  grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], r['cell_fraction'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
+  ;;
+hydro)
+  for d0 in ${HYDRO_D0:-0.025 0.02 0.0167 0.0125}; do for cs in ${HYDRO_CS:-0.19 0.2 0.21}; do
+    timeout ${T_HYDRO:-120} python3 benchmarks/validation_runs.py --device cuda --hydrostatic $d0 --set courant_sound=$cs ${HYDRO_SET:-} --out "$OUT/val" > /dev/null 2>> "$OUT/val.err"
+  done; done
+  python3 -c "import json; [print(r['d0'], r.get('courant_sound'), r.get('rel'), r.get('max_speed_last_0.4s'), r['wall_s']) for r in map(json.loads, open('$OUT/val/runs.jsonl'))]"
   ;;
 esac

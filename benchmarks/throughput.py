@@ -7,6 +7,12 @@ The block is the dam_break_3d case scaled so that the water holds about the aske
 particles (walls are counted in the total too). Compilation and graph capture happen in a warm-up
 that is not timed. A per-stage breakdown (each stage launched alone in a loop, synchronised) is
 printed with --stages.
+
+    python benchmarks/throughput.py --device cuda --case bridge --steps 200 --stages
+
+times the ``bridge`` case at its full size instead (from its start; the logs are released later,
+so this is the flow's cost). ``--label`` tags the rows, so that runs of two versions of the package
+(e.g. PYTHONPATH pointing at an older checkout) can be told apart in one file.
 """
 
 from __future__ import annotations
@@ -29,6 +35,21 @@ def build(n_fluid, device, cell_fraction=1.0):
                               grid_cell_fraction=cell_fraction)
 
 
+def stage_times(sim, reps):
+    """Each stage of the step launched alone reps times, synchronised (ms per launch)."""
+    dev = sim.device
+    br = {}
+    for st in sim.solver._stages:
+        st.run()
+        wp.synchronize_device(dev)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            st.run()
+        wp.synchronize_device(dev)
+        br[st.name] = 1e3 * (time.perf_counter() - t0) / reps
+    return br
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--device", default=None)
@@ -36,12 +57,18 @@ def main():
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--stages", action="store_true")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--case", default="dam_break_3d", choices=["dam_break_3d", "bridge", "bridge_small"])
+    ap.add_argument("--label", default="")
     ap.add_argument("--cell-fraction", type=float, nargs="+", default=[1.0],
                     help="hash-grid cell size / query radius; several values compare them in one run")
     args = ap.parse_args()
     rows = []
-    for n, frac in [(n, f) for n in args.particles for f in args.cell_fraction]:
-        sim = build(n, args.device, frac)
+    sizes = args.particles if args.case == "dam_break_3d" else [None]
+    for n, frac in [(n, f) for n in sizes for f in args.cell_fraction]:
+        if n is None:
+            sim = warpmps.Simulation(args.case, device=args.device, grid_cell_fraction=frac)
+        else:
+            sim = build(n, args.device, frac)
         dev = sim.device
         sim.solver.time_end.fill_(1e9)
         sim.solver.simulate(64 + 8 + 1 if dev.is_cuda else 2)  # compile, capture the graphs
@@ -52,26 +79,22 @@ def main():
         el = time.perf_counter() - t0
         sim.solver.check_guard()
         total = sim.particle_count
-        row = {"device": str(dev), "card": dev.name if dev.is_cuda else "cpu", "warp": wp.config.version, "particles": total,
+        row = {"label": args.label, "case": args.case, "device": str(dev), "card": dev.name if dev.is_cuda else "cpu", "warp": wp.config.version, "particles": total,
                "fluid": sim.model.kind_count("fluid"), "steps": args.steps, "seconds": el,
                "particle_steps_per_s": total * args.steps / el, "ms_per_step": 1e3 * el / args.steps, "cell_fraction": frac}
         if args.stages:
-            br = {}
-            for st in sim.solver._stages:
-                reps = max(5, args.steps // 10)
-                st.run()
-                wp.synchronize_device(dev)
-                t0 = time.perf_counter()
-                for _ in range(reps):
-                    st.run()
-                wp.synchronize_device(dev)
-                br[st.name] = 1e3 * (time.perf_counter() - t0) / reps
-            row["stage_ms"] = br
+            row["stage_ms"] = stage_times(sim, max(5, args.steps // 10))
         if dev.is_cuda:
             row["gpu_mem_bytes_per_particle"] = wp.get_mempool_used_mem_current(dev) / total if wp.is_mempool_enabled(dev) else None
         rows.append(row)
-        print(json.dumps(row))
-    if args.json:
+        print(json.dumps(row), flush=True)
+        del sim
+    if args.json:  # appends to an existing file, so that several runs collect in one
+        try:
+            with open(args.json) as f:
+                rows = json.load(f) + rows
+        except (OSError, ValueError):
+            pass
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
 

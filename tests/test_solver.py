@@ -120,36 +120,53 @@ def test_guard_domain(device):
 
 
 def test_reorder_preserves_particles_and_dynamics(device):
-    a = warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0)
-    b = warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0)
-    a.run(0.02)
-    b.run(0.02)
+    a, b, c = (warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0) for _ in range(3))
+    for sim in (a, b, c):
+        sim.run(0.02)
     before = dict(zip(b.ids(), map(tuple, b.positions())))
     b.solver.reorder()
     after = dict(zip(b.ids(), map(tuple, b.positions())))
     assert before == after  # a permutation: every id keeps its exact position
     assert not np.array_equal(b.ids(), np.arange(b.particle_count))
-    a.run(0.02)
-    b.run(0.02)
-    xa = a.positions()[np.argsort(a.ids())]
-    xb = b.positions()[np.argsort(b.ids())]
-    # the same physics in another summation order: float32 round-off only, amplified a little
-    # over ~200 steps of a violent flow
-    assert np.max(np.abs(xa - xb)) < 1e-3 * 0.02
+    # c: the same run with every coordinate perturbed by one float32 round-off (6e-8 relative,
+    # half an ulp) at the moment b is reordered
+    x = c.state.particle_x.numpy()
+    n = c.particle_count
+    sign = np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3))
+    x[:n] = (x[:n] * (1.0 + 6e-8 * sign)).astype(np.float32)
+    c.state.particle_x.assign(x)
+    for sim in (a, b, c):
+        sim.run(0.02)
+    xa, xb, xc = (sim.positions()[np.argsort(sim.ids())] for sim in (a, b, c))
+    d_reorder = np.max(np.abs(xa - xb))
+    d_roundoff = np.max(np.abs(xa - xc))
+    # reordering changes only the summation order: its effect after ~200 steps of the flow is
+    # round-off grown by the flow, the same size as what a round-off perturbation grows into
+    # (measured on the CPU: 3e-8 m vs 1e-7 m). A factor 10 allows for the spread between two
+    # round-off patterns; a reordering bug (a stale or unpermuted array) would be orders larger.
+    assert d_reorder <= 10.0 * d_roundoff, f"reordered vs not: {d_reorder:.3g} m; round-off perturbation: {d_roundoff:.3g} m"
+    assert d_roundoff < 1e-2 * 0.02  # and round-off itself stays far below a particle size
 
 
 def test_smaller_grid_cells_give_the_same_dynamics(device):
     """grid_cell_fraction = 0.5 (5 x 5 x 5 cells per query) finds the same neighbours in another
-    order: the same run to float32 round-off (same bound and reason as the reordering test)."""
-    runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, grid_cell_fraction=f) for f in (1.0, 0.5)]
+    order: the same run up to round-off (same reasoning and bound as the reordering test, against
+    a run whose start positions carry one float32 round-off)."""
+    runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, grid_cell_fraction=f) for f in (1.0, 0.5, 1.0)]
+    c = runs[2]
+    x = c.state.particle_x.numpy()
+    n = c.particle_count
+    x[:n] = (x[:n] * (1.0 + 6e-8 * np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3)))).astype(np.float32)
+    c.state.particle_x.assign(x)
     for sim in runs:
         sim.run(0.02)
-    a, b = runs
+    a, b, c = runs
     assert b.solver.cell_size == pytest.approx(0.5 * a.solver.cell_size)
     assert a.steps == b.steps
-    xa = a.positions()[np.argsort(a.ids())]
-    xb = b.positions()[np.argsort(b.ids())]
-    assert np.max(np.abs(xa - xb)) < 1e-3 * 0.02
+    xa, xb, xc = (sim.positions()[np.argsort(sim.ids())] for sim in runs)
+    d_cells, d_roundoff = np.max(np.abs(xa - xb)), np.max(np.abs(xa - xc))
+    assert d_cells <= 10.0 * d_roundoff, f"half cells vs whole: {d_cells:.3g} m; round-off perturbation: {d_roundoff:.3g} m"
+    assert d_roundoff < 1e-2 * 0.02
 
 
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")

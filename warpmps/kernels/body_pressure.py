@@ -39,10 +39,12 @@ def body_pressure(
     rei = params.re_ratio * particle_diameter[i]
     s = float(0.0)
     sw = float(0.0)
-    for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        if j >= count[0] or particle_kind[j] != FLUID:
+    for j in wp.hash_grid_query(grid, xi, rei):
+        rij = particle_x[j] - xi  # distance first (see number_density); w = 0 beyond r_ei
+        r2 = wp.dot(rij, rij)
+        if r2 >= rei * rei or j >= count[0] or particle_kind[j] != FLUID:
             continue
-        r = wp.length(particle_x[j] - xi)
+        r = wp.sqrt(r2)
         w = weight(r, rei)
         if w > 0.0:
             s += w * particle_p[j]

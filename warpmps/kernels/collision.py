@@ -50,14 +50,18 @@ def collision(
     di = particle_diameter[i]
     mi = particle_density[i] * particle_volume[i]
     dv = wp.vec3(0.0)
-    for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        if j == i or j >= count[0]:
+    # the largest collision distance of i: alpha (d_i + d_max) / 2, with d_max = query_radius / re_ratio;
+    # querying with it visits only the cells that can hold a colliding partner
+    cut = alpha * 0.5 * (di + params.query_radius / params.re_ratio)
+    for j in wp.hash_grid_query(grid, xi, cut):
+        rij = particle_x[j] - xi  # distance first (see number_density)
+        r2 = wp.dot(rij, rij)
+        if r2 >= cut * cut or j == i or j >= count[0]:
             continue
         kj = particle_kind[j]
         if not interacts(ki, kj, bi, particle_body[j]):
             continue
-        rij = particle_x[j] - xi
-        r = wp.length(rij)
+        r = wp.sqrt(r2)
         lim = alpha * 0.5 * (di + particle_diameter[j])
         if r < lim and r > 0.0:
             e = rij / r

@@ -36,12 +36,17 @@ def number_density(
     rei = params.re_ratio * particle_diameter[i]
     vi = particle_volume[i]
     s = float(0.0)
-    for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        if j == i or j >= count[0]:
+    qr = params.query_radius
+    for j in wp.hash_grid_query(grid, xi, qr):
+        # distance first: most candidates of the cells are out of range, and are rejected
+        # after reading their position only
+        rij = particle_x[j] - xi
+        r2 = wp.dot(rij, rij)
+        if r2 >= qr * qr or j == i or j >= count[0]:
             continue
         if not sees(ki, particle_kind[j], bi, particle_body[j]):
             continue
-        r = wp.length(particle_x[j] - xi)
+        r = wp.sqrt(r2)
         rej = params.re_ratio * particle_diameter[j]
         s += particle_volume[j] * weight(r, rei) + vi * weight(r, rej)
     particle_n[i] = s / (2.0 * vi)

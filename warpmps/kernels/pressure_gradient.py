@@ -55,14 +55,14 @@ def pressure_gradient(
     p_ref = particle_p_min[i]
     vi = particle_v[i]
     g = wp.vec3(0.0)
-    for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        if j == i or j >= count[0]:
+    for j in wp.hash_grid_query(grid, xi, rei):
+        rij = particle_x[j] - xi  # distance first (see number_density); w = 0 beyond r_ei
+        r2 = wp.dot(rij, rij)
+        if r2 >= rei * rei or j == i or j >= count[0]:
             continue
         kj = particle_kind[j]
         if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):
             continue
-        rij = particle_x[j] - xi
-        r2 = wp.dot(rij, rij)
         r = wp.sqrt(r2)
         w = weight(r, rei)
         if w > 0.0:

@@ -31,12 +31,12 @@ def pressure_min(
     if ki != DUMMY:
         xi = particle_x[i]
         rei = params.re_ratio * particle_diameter[i]
-        for j in wp.hash_grid_query(grid, xi, params.query_radius):
-            if j == i or j >= count[0]:
+        for j in wp.hash_grid_query(grid, xi, rei):
+            rij = particle_x[j] - xi  # distance first (see number_density)
+            if wp.dot(rij, rij) >= rei * rei or j == i or j >= count[0]:
                 continue
             kj = particle_kind[j]
             if kj == DUMMY or not sees(ki, kj, bi, particle_body[j]):
                 continue
-            if wp.length(particle_x[j] - xi) < rei:
-                pm = wp.min(pm, particle_p[j])
+            pm = wp.min(pm, particle_p[j])
     particle_p_min[i] = pm

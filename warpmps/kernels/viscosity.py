@@ -40,13 +40,16 @@ def viscosity(
     rei = params.re_lap_ratio * di
     voli = particle_volume[i]
     s = wp.vec3(0.0)
-    for j in wp.hash_grid_query(grid, xi, params.lap_query_radius):
-        if j == i or j >= count[0]:
+    qr = params.lap_query_radius
+    for j in wp.hash_grid_query(grid, xi, qr):
+        rij = particle_x[j] - xi  # distance first (see number_density)
+        r2 = wp.dot(rij, rij)
+        if r2 >= qr * qr or j == i or j >= count[0]:
             continue
         kj = particle_kind[j]
         if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):
             continue
-        r = wp.length(particle_x[j] - xi)
+        r = wp.sqrt(r2)
         rej = params.re_lap_ratio * particle_diameter[j]
         wij = 0.5 * (particle_volume[j] * weight(r, rei) + voli * weight(r, rej))
         if wij > 0.0:
