@@ -39,6 +39,7 @@ compare)
   for frac in ${CELL_FRACTIONS:-1.0 0.5}; do
     [ -n "${BASELINE:-}" ] && PYTHONPATH=$BASELINE:${PYTHONPATH:-} timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label baseline --particles ${SIZES:-1000000} --steps 100 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
     timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label new --particles ${SIZES:-1000000} --steps 100 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
+    timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label new_nolist --set neighbor_list_size=0 --particles ${SIZES:-1000000} --steps 100 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
     [ -n "${BASELINE:-}" ] && PYTHONPATH=$BASELINE:${PYTHONPATH:-} timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label baseline --case bridge --steps 200 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
     timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label new --case bridge --steps 200 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
   done

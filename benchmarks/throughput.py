@@ -26,13 +26,13 @@ import warp as wp
 import warpmps
 
 
-def build(n_fluid, device, cell_fraction=1.0):
+def build(n_fluid, device, cell_fraction=1.0, **overrides):
     # dam_break_3d: column a x W x 2a; with W = a the fluid holds 2 (a/d0)^3 particles
     d0 = 0.01
     na = max(4, round((n_fluid / 2.0) ** (1.0 / 3.0)))
     a = na * d0
     return warpmps.Simulation("dam_break_3d", device=device, d0=d0, column_width=a, width=a, reorder_interval=0,
-                              grid_cell_fraction=cell_fraction)
+                              grid_cell_fraction=cell_fraction, **overrides)
 
 
 def stage_times(sim, reps):
@@ -59,16 +59,27 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--case", default="dam_break_3d", choices=["dam_break_3d", "bridge", "bridge_small"])
     ap.add_argument("--label", default="")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a solver or scene parameter for every run")
     ap.add_argument("--cell-fraction", type=float, nargs="+", default=[1.0],
                     help="hash-grid cell size / query radius; several values compare them in one run")
     args = ap.parse_args()
     rows = []
+    from warpmps.cli import parse_sets
+
+    overrides = {}
+    for k, v in parse_sets(args.set).items():
+        for cast in (int, float, str):
+            try:
+                overrides[k] = cast(v)
+                break
+            except ValueError:
+                pass
     sizes = args.particles if args.case == "dam_break_3d" else [None]
     for n, frac in [(n, f) for n in sizes for f in args.cell_fraction]:
         if n is None:
-            sim = warpmps.Simulation(args.case, device=args.device, grid_cell_fraction=frac)
+            sim = warpmps.Simulation(args.case, device=args.device, grid_cell_fraction=frac, **overrides)
         else:
-            sim = build(n, args.device, frac)
+            sim = build(n, args.device, frac, **overrides)
         dev = sim.device
         sim.solver.time_end.fill_(1e9)
         sim.solver.simulate(64 + 8 + 1 if dev.is_cuda else 2)  # compile, capture the graphs
@@ -81,7 +92,7 @@ def main():
         total = sim.particle_count
         row = {"label": args.label, "case": args.case, "device": str(dev), "card": dev.name if dev.is_cuda else "cpu", "warp": wp.config.version, "particles": total,
                "fluid": sim.model.kind_count("fluid"), "steps": args.steps, "seconds": el,
-               "particle_steps_per_s": total * args.steps / el, "ms_per_step": 1e3 * el / args.steps, "cell_fraction": frac}
+               "particle_steps_per_s": total * args.steps / el, "ms_per_step": 1e3 * el / args.steps, "cell_fraction": frac, "set": args.set}
         if args.stages:
             row["stage_ms"] = stage_times(sim, max(5, args.steps // 10))
         if dev.is_cuda:

@@ -277,14 +277,45 @@ def random_pressure(cloud, rng):
     return f32(p)
 
 
-def test_pressure_min(device):
+def filled_list(s, device, size):
+    """The neighbour list of s's cloud as the number-density pass fills it (None: size 0, no list)."""
+    if not size:
+        return None
+    nbr = ops.neighbor_list(s.cap, size, device)
+    ops.launch_number_density(s.model, s.grid, s.state.particle_count, s.x, sentinel_scalar(s.cap, device), nbr)
+    return nbr
+
+
+@pytest.mark.parametrize("list_size", [64, 6], ids=["list", "list_overflow"])
+def test_neighbor_list_holds_the_density_pairs(device, list_size):
+    """The list the number-density pass fills is, for every non-dummy particle, exactly the set of
+    j != i it sees within the largest radius of the model (brute force); a particle with more
+    neighbours than the list holds keeps its true count (and its first slots)."""
+    cfg = SolverConfig(sound_speed=C)
+    cloud = make_cloud(43, thresholds=lambda c: [cfg.re_ratio * c.d.max() * np.ones((1, 1))])
+    s = setup(cloud, device, cfg)
+    nbr = filled_list(s, device, list_size)
+    qr = cfg.re_ratio * cloud.d.max()
+    r = np.linalg.norm(cloud.x[:, None, :] - cloud.x[None, :, :], axis=-1)
+    want = ref.sees(cloud.kind, cloud.body) & (r < qr) & ~np.eye(cloud.n, dtype=bool)
+    count, index = nbr.count.numpy(), nbr.index.numpy()
+    live = np.nonzero(cloud.kind != "dummy")[0]
+    assert np.any(count[live] > 6)  # the overflow case has particles past the list's end
+    for i in live:
+        assert count[i] == np.count_nonzero(want[i]), f"particle {i}"
+        got = set(index[: min(count[i], list_size), i].tolist())
+        assert got <= set(np.nonzero(want[i])[0].tolist()) and len(got) == min(count[i], list_size)
+
+
+@pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
+def test_pressure_min(device, list_size):
     cfg = SolverConfig(sound_speed=C)
     cloud = make_cloud(41, thresholds=lambda c: [cfg.re_ratio * c.d[:, None]])
     s = setup(cloud, device, cfg)
     p = random_pressure(cloud, np.random.default_rng(6))
     pw = wp.array(padded(p, s.cap, -1e6), dtype=float, device=device)  # inactive slots: lowest of all
     out = sentinel_scalar(s.cap, device)
-    ops.launch_pressure_min(s.model, s.grid, s.state.particle_count, s.x, pw, out)
+    ops.launch_pressure_min(s.model, s.grid, s.state.particle_count, s.x, pw, out, filled_list(s, device, list_size))
     want = ref.pressure_min(cloud.x, cloud.d, cloud.kind, p, cfg.re_ratio, body=cloud.body)
     live = cloud.kind != "dummy"
     assert np.count_nonzero(want[live] < p[live]) > s.n // 4
@@ -295,9 +326,10 @@ def test_pressure_min(device):
 
 
 # ============================================================================= pressure gradient
+@pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
 @pytest.mark.parametrize("alpha", [0.0, 0.05])
 @pytest.mark.parametrize("mode", [0, 1, 2], ids=["standard", "symmetric", "conservative"])
-def test_pressure_gradient(device, mode, alpha):
+def test_pressure_gradient(device, mode, alpha, list_size):
     cfg = SolverConfig(sound_speed=C)
     cloud = make_cloud(51, thresholds=lambda c: [cfg.re_ratio * c.d[:, None]])
     s = setup(cloud, device, cfg)
@@ -316,7 +348,8 @@ def test_pressure_gradient(device, mode, alpha):
                 p=wp.array(padded(p, s.cap, 1e7), dtype=float, device=device),
                 p_min=wp.array(padded(p_hat, s.cap, -1e7), dtype=float, device=device))
     a_out = sentinel_vec3(s.cap, device)
-    ops.launch_pressure_gradient(s.model, s.grid, s.state.particle_count, mode, arcd, args["x"], args["v"], args["p"], args["p_min"], a_out)
+    ops.launch_pressure_gradient(s.model, s.grid, s.state.particle_count, mode, arcd, args["x"], args["v"], args["p"], args["p_min"], a_out,
+                                 filled_list(s, device, list_size))
     n0, n0_grad, _ = ref.lattice_sums(cfg.re_ratio, cfg.re_lap_ratio)
     want, scale = ref.pressure_gradient(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, p, p_hat, body=cloud.body, mode=mode, alpha_rho_c_d=arcd, d0=D0,
                                         re_ratio=cfg.re_ratio, n0=n0, n0_grad=n0_grad)

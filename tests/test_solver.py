@@ -169,6 +169,18 @@ def test_smaller_grid_cells_give_the_same_dynamics(device):
     assert d_roundoff < 1e-2 * 0.02
 
 
+def test_neighbor_list_changes_speed_not_results(device):
+    """The shared neighbour list (full, overflowing into the grid fallback, or off) sums the same
+    pairs in the same order as the grid queries for particles of one size: bit-identical runs."""
+    runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, neighbor_list_size=k) for k in (64, 8, 0)]
+    for sim in runs:
+        sim.run(0.02)
+    assert "number_density" in runs[0].solver.stages and runs[0].solver.neighbors.use == 1 and runs[2].solver.neighbors.use == 0
+    xs = [sim.positions()[np.argsort(sim.ids())] for sim in runs]
+    assert runs[0].steps == runs[1].steps == runs[2].steps
+    assert np.array_equal(xs[0], xs[2]) and np.array_equal(xs[1], xs[2])
+
+
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")
 def test_cpu_and_cuda_agree_and_graph_is_captured():
     runs = {}

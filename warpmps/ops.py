@@ -16,24 +16,51 @@ def _launch(kernel, dim, inputs, outputs, device):
     wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=device)
 
 
-def launch_number_density(model, grid, count, x, n_out):
+_NO_LIST = {}
+
+
+def no_neighbor_list(device):
+    """A disabled :class:`NeighborList` (the passes query the hash grid); made once per device."""
+    key = str(device)
+    if key not in _NO_LIST:
+        nl = neighbors.NeighborList()
+        nl.use = 0
+        nl.max_neighbors = 0
+        nl.count = wp.zeros(1, dtype=wp.int32, device=device)
+        nl.index = wp.zeros((1, 1), dtype=wp.int32, device=device)
+        _NO_LIST[key] = nl
+    return _NO_LIST[key]
+
+
+def neighbor_list(capacity, max_neighbors, device):
+    """A NeighborList of max_neighbors slots per particle (index is [max_neighbors, capacity])."""
+    nl = neighbors.NeighborList()
+    nl.use = 1
+    nl.max_neighbors = int(max_neighbors)
+    nl.count = wp.zeros(capacity, dtype=wp.int32, device=device)
+    nl.index = wp.zeros((int(max_neighbors), capacity), dtype=wp.int32, device=device)
+    return nl
+
+
+def launch_number_density(model, grid, count, x, n_out, nbr=None):
+    """n* (eq. 8); with nbr, also fills that neighbour list."""
     _launch(number_density.number_density, model.capacity,
-            [grid.id, count, model.params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x], [n_out],
-            model.device)
+            [grid.id, count, model.params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x],
+            [n_out, nbr if nbr is not None else no_neighbor_list(model.device)], model.device)
 
 
 def launch_pressure(model, count, n, p_out):
     _launch(pressure.pressure_eos, model.capacity, [count, model.params, model.particle_kind, n], [p_out], model.device)
 
 
-def launch_pressure_min(model, grid, count, x, p, p_min_out):
+def launch_pressure_min(model, grid, count, x, p, p_min_out, nbr=None):
     _launch(pressure_min.pressure_min, model.capacity,
-            [grid.id, count, model.params, model.particle_kind, model.particle_body, model.particle_diameter, x, p], [p_min_out], model.device)
+            [grid.id, count, model.params, nbr if nbr is not None else no_neighbor_list(model.device), model.particle_kind, model.particle_body, model.particle_diameter, x, p], [p_min_out], model.device)
 
 
-def launch_pressure_gradient(model, grid, count, mode, alpha_rho_c_d, x, v, p, p_min, a_out):
+def launch_pressure_gradient(model, grid, count, mode, alpha_rho_c_d, x, v, p, p_min, a_out, nbr=None):
     _launch(pressure_gradient.pressure_gradient, model.capacity,
-            [grid.id, count, model.params, int(mode), float(alpha_rho_c_d), model.d0, model.particle_kind, model.particle_body, model.particle_diameter,
+            [grid.id, count, model.params, nbr if nbr is not None else no_neighbor_list(model.device), int(mode), float(alpha_rho_c_d), model.d0, model.particle_kind, model.particle_body, model.particle_diameter,
              model.particle_volume, model.particle_density, x, v, p, p_min], [a_out], model.device)
 
 

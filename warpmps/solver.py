@@ -9,7 +9,7 @@ One step, in the order of the method (BRIEF sections 2-3):
     grid_predicted   hash grid on the predicted positions            (only with collisions)
     collision        Koshizuka & Oka collision model -> (x*, u*)     (only with collisions)
     grid_star        hash grid on x*
-    number_density   n*(x*) (eq. 8)
+    number_density   n*(x*) (eq. 8); fills the neighbour list of x* for the passes below
     pressure         p = EOS(n*)
     body_pressure    body particles take the water's extrapolated pressure (only with bodies and water)
     pressure_min     p_hat (only for the "standard" gradient)
@@ -119,6 +119,9 @@ class Solver:
 
         self.grid = wp.HashGrid(cfg.grid_dim, cfg.grid_dim, cfg.grid_dim, device=dev)
         self.grid.reserve(cap)
+        # the neighbour list the number-density pass fills for the passes after it on x*
+        self.neighbors = (ops.neighbor_list(cap, cfg.neighbor_list_size, dev) if cfg.neighbor_list_size > 0
+                          else ops.no_neighbor_list(dev))
         # Cell size: the largest radius any pass queries (times grid_cell_fraction), so a query
         # visits 3x3x3 cells (or 5x5x5 at one half).
         self.cell_size = cfg.grid_cell_fraction * max(model.params.query_radius, model.params.lap_query_radius)
@@ -162,17 +165,17 @@ class Solver:
         else:
             st.append(Stage("predictor", lambda: ops.launch_predictor(m, c, s.dt, s.time, s.particle_x, s.particle_v, self.a_visc, self.x_star, self.v_star), [integration]))
         st.append(Stage("grid_star", lambda: self.grid.build(self.x_star, self.cell_size)))
-        st.append(Stage("number_density", lambda: ops.launch_number_density(m, self.grid, c, self.x_star, self.n_new), [number_density]))
+        st.append(Stage("number_density", lambda: ops.launch_number_density(m, self.grid, c, self.x_star, self.n_new, self.neighbors), [number_density]))
         st.append(Stage("pressure", lambda: ops.launch_pressure(m, c, self.n_new, self.p_new), [pressure]))
         if m.body_count and "fluid" in m.kinds_present:
             st.append(Stage("body_pressure", lambda: ops.launch_body_pressure(m, self.grid, c, self.x_star, self.p_new), [body_pressure]))
         mode = {"standard": 0, "symmetric": 1, "conservative": 2}[cfg.pressure_gradient]
         if mode == 0:
             self.p_min = wp.zeros(m.capacity, dtype=float, device=m.device)
-            st.append(Stage("pressure_min", lambda: ops.launch_pressure_min(m, self.grid, c, self.x_star, self.p_new, self.p_min), [pressure_min]))
+            st.append(Stage("pressure_min", lambda: ops.launch_pressure_min(m, self.grid, c, self.x_star, self.p_new, self.p_min, self.neighbors), [pressure_min]))
         arcd = cfg.artificial_viscosity * cfg.rho0 * m.sound_speed * m.d0
         st.append(Stage("pressure_gradient", lambda: ops.launch_pressure_gradient(m, self.grid, c, mode, arcd, self.x_star, self.v_star,
-                                                                                  self.p_new, self.p_min, self.a_p), [pressure_gradient]))
+                                                                                  self.p_new, self.p_min, self.a_p, self.neighbors), [pressure_gradient]))
         st.append(Stage("corrector", lambda: ops.launch_corrector(m, c, s.dt, self.x_star, self.v_star, self.a_p, self.x_new, self.v_new), [integration]))
         if cfg.damping_time > 0.0:
             st.append(Stage("damping", lambda: ops.launch_damping(m, c, cfg.damping_time, cfg.damping_tau, s.time, s.dt, self.v_new), [damping]))

@@ -13,13 +13,44 @@ so explicit pressure conserves energy instead of slowly pumping it into still wa
 w / r^2 form of eq. 2 does (docs/validation.md). rho_i is the particle's own
 density (water or log), so buoyancy on a log comes from this term. Only fluid and rigid particles
 are accelerated; dummy particles do not enter the sum. With ``alpha_rho_c_d`` > 0 the artificial
-viscous pressure q_ij of :mod:`.artificial_viscosity` is added to P_ij.
+viscous pressure q_ij of :mod:`.artificial_viscosity` is added to P_ij. The sum runs over the
+shared neighbour list where it holds all of i's neighbours, else over the hash grid.
 """
 
 import warp as wp
 
 from .artificial_viscosity import viscous_pressure
 from .common import DUMMY, MPSParams, is_moving, interacts, weight
+from .neighbors import NeighborList, listed
+
+
+@wp.func
+def pair_term(i: int, j: int, ki: int, bi: int, xi: wp.vec3, vi: wp.vec3, pi: float, p_ref: float, rei: float, count: int,
+              mode: int, alpha_rho_c_d: float, d0: float,
+              particle_kind: wp.array(dtype=wp.int32), particle_body: wp.array(dtype=wp.int32),
+              particle_volume: wp.array(dtype=float), particle_x: wp.array(dtype=wp.vec3),
+              particle_v: wp.array(dtype=wp.vec3), particle_p: wp.array(dtype=float)):
+    """(P_ij / r^2) V_j w r_ij, the pair's term of eq. 2's sum (zero for a pair out of range or
+    not interacting)."""
+    rij = particle_x[j] - xi  # distance first: most grid candidates are out of range; w = 0 beyond r_ei
+    r2 = wp.dot(rij, rij)
+    if r2 >= rei * rei or j == i or j >= count:
+        return wp.vec3(0.0)
+    kj = particle_kind[j]
+    if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):
+        return wp.vec3(0.0)
+    r = wp.sqrt(r2)
+    w = weight(r, rei)
+    if w <= 0.0:
+        return wp.vec3(0.0)
+    pij = particle_p[j] - p_ref
+    if mode != 0:
+        pij = pi + particle_p[j]
+    if mode == 2:
+        w = rei / r
+    if alpha_rho_c_d > 0.0:
+        pij += viscous_pressure(alpha_rho_c_d, d0, rij, particle_v[j] - vi)
+    return (pij / r2 * particle_volume[j] * w) * rij
 
 
 @wp.kernel
@@ -27,6 +58,7 @@ def pressure_gradient(
     grid: wp.uint64,
     count: wp.array(dtype=wp.int32),
     params: MPSParams,
+    nbr: NeighborList,
     mode: int,
     alpha_rho_c_d: float,
     d0: float,
@@ -42,7 +74,8 @@ def pressure_gradient(
     particle_a: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
-    if i >= count[0]:
+    n = count[0]
+    if i >= n:
         return
     ki = particle_kind[i]
     bi = particle_body[i]
@@ -55,25 +88,14 @@ def pressure_gradient(
     p_ref = particle_p_min[i]
     vi = particle_v[i]
     g = wp.vec3(0.0)
-    for j in wp.hash_grid_query(grid, xi, rei):
-        rij = particle_x[j] - xi  # distance first (see number_density); w = 0 beyond r_ei
-        r2 = wp.dot(rij, rij)
-        if r2 >= rei * rei or j == i or j >= count[0]:
-            continue
-        kj = particle_kind[j]
-        if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):
-            continue
-        r = wp.sqrt(r2)
-        w = weight(r, rei)
-        if w > 0.0:
-            pij = particle_p[j] - p_ref
-            if mode != 0:
-                pij = pi + particle_p[j]
-            if mode == 2:
-                w = rei / r
-            if alpha_rho_c_d > 0.0:
-                pij += viscous_pressure(alpha_rho_c_d, d0, rij, particle_v[j] - vi)
-            g += (pij / r2 * particle_volume[j] * w) * rij
+    if listed(nbr, i):
+        for k in range(nbr.count[i]):
+            g += pair_term(i, nbr.index[k, i], ki, bi, xi, vi, pi, p_ref, rei, n, mode, alpha_rho_c_d, d0,
+                           particle_kind, particle_body, particle_volume, particle_x, particle_v, particle_p)
+    else:
+        for j in wp.hash_grid_query(grid, xi, rei):
+            g += pair_term(i, j, ki, bi, xi, vi, pi, p_ref, rei, n, mode, alpha_rho_c_d, d0,
+                           particle_kind, particle_body, particle_volume, particle_x, particle_v, particle_p)
     norm = params.n0
     if mode == 2:
         norm = params.n0_grad
