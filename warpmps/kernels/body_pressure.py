@@ -42,7 +42,7 @@ def body_pressure(
     for j in wp.hash_grid_query(grid, xi, rei):
         rij = particle_x[j] - xi  # distance first (see number_density); w = 0 beyond r_ei
         r2 = wp.dot(rij, rij)
-        if r2 >= rei * rei or j >= count[0] or particle_kind[j] != FLUID:
+        if not (r2 < rei * rei) or j >= count[0] or particle_kind[j] != FLUID:
             continue
         r = wp.sqrt(r2)
         w = weight(r, rei)

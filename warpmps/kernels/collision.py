@@ -56,7 +56,7 @@ def collision(
     for j in wp.hash_grid_query(grid, xi, cut):
         rij = particle_x[j] - xi  # distance first (see number_density)
         r2 = wp.dot(rij, rij)
-        if r2 >= cut * cut or j == i or j >= count[0]:
+        if not (r2 < cut * cut) or j == i or j >= count[0]:
             continue
         kj = particle_kind[j]
         if not interacts(ki, kj, bi, particle_body[j]):

@@ -47,10 +47,10 @@ def number_density(
     qr = params.query_radius
     for j in wp.hash_grid_query(grid, xi, qr):
         # distance first: most candidates of the cells are out of range, and are rejected
-        # after reading their position only
+        # after reading their position only (written so that a non-finite distance is rejected too)
         rij = particle_x[j] - xi
         r2 = wp.dot(rij, rij)
-        if r2 >= qr * qr or j == i or j >= count[0]:
+        if not (r2 < qr * qr) or j == i or j >= count[0]:
             continue
         if not sees(ki, particle_kind[j], bi, particle_body[j]):
             continue

@@ -34,7 +34,7 @@ def pair_term(i: int, j: int, ki: int, bi: int, xi: wp.vec3, vi: wp.vec3, pi: fl
     not interacting)."""
     rij = particle_x[j] - xi  # distance first: most grid candidates are out of range; w = 0 beyond r_ei
     r2 = wp.dot(rij, rij)
-    if r2 >= rei * rei or j == i or j >= count:
+    if not (r2 < rei * rei) or j == i or j >= count:
         return wp.vec3(0.0)
     kj = particle_kind[j]
     if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):

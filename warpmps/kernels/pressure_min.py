@@ -18,7 +18,7 @@ def lower(pm: float, i: int, j: int, ki: int, bi: int, xi: wp.vec3, rei: float, 
           particle_x: wp.array(dtype=wp.vec3), particle_p: wp.array(dtype=float)):
     """min(pm, p_j) if j is a pressure neighbour of i within r_ei, else pm."""
     rij = particle_x[j] - xi  # distance first: most grid candidates are out of range
-    if wp.dot(rij, rij) >= rei * rei or j == i or j >= count:
+    if not (wp.dot(rij, rij) < rei * rei) or j == i or j >= count:
         return pm
     kj = particle_kind[j]
     if kj == DUMMY or not sees(ki, kj, bi, particle_body[j]):

@@ -44,7 +44,7 @@ def viscosity(
     for j in wp.hash_grid_query(grid, xi, qr):
         rij = particle_x[j] - xi  # distance first (see number_density)
         r2 = wp.dot(rij, rij)
-        if r2 >= qr * qr or j == i or j >= count[0]:
+        if not (r2 < qr * qr) or j == i or j >= count[0]:
             continue
         kj = particle_kind[j]
         if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):
