@@ -232,12 +232,13 @@ def test_number_density_pair_values(device):
     assert_untouched(n_out, 5, "number_density")
 
 
+@pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
 @pytest.mark.parametrize("re_ratio", [2.1, 3.0])
-def test_number_density(device, re_ratio):
+def test_number_density(device, re_ratio, list_size):
     cloud = make_cloud(21, thresholds=lambda c: [re_ratio * c.d[:, None]])
     s = setup(cloud, device, SolverConfig(sound_speed=C, re_ratio=re_ratio))
     n_out = sentinel_scalar(s.cap, device)
-    ops.launch_number_density(s.model, s.grid, s.state.particle_count, s.x, n_out)
+    ops.launch_number_density(s.model, s.grid, s.state.particle_count, s.x, n_out, filled_list(s, device, list_size))
     want, scale = ref.number_density(cloud.x, cloud.d, cloud.kind, re_ratio, body=cloud.body)
     assert np.count_nonzero(want) > s.n // 2 and np.all(want[cloud.kind == "dummy"] == 0)
     # a body's own particles count in its density: without the body ids some rigid particles differ
@@ -277,34 +278,54 @@ def random_pressure(cloud, rng):
     return f32(p)
 
 
-def filled_list(s, device, size):
-    """The neighbour list of s's cloud as the number-density pass fills it (None: size 0, no list)."""
+LIST_SKIN = 0.2 * D0  # a skin for the kernel tests' lists: pairs out to the largest radius + 0.2 d0
+
+
+def filled_list(s, device, size, radius=None):
+    """The step's neighbour list of s's cloud, built on its positions (None: size 0, no list)."""
     if not size:
         return None
-    nbr = ops.neighbor_list(s.cap, size, device)
-    ops.launch_number_density(s.model, s.grid, s.state.particle_count, s.x, sentinel_scalar(s.cap, device), nbr)
+    p = s.model.params
+    r = radius if radius is not None else max(p.query_radius, p.lap_query_radius) + LIST_SKIN
+    nbr = ops.neighbor_list(s.cap, size, r, 0.5 * LIST_SKIN, device)
+    ops.launch_build_neighbor_list(s.model, s.grid, s.state.particle_count, s.x, nbr)
     return nbr
 
 
 @pytest.mark.parametrize("list_size", [64, 6], ids=["list", "list_overflow"])
-def test_neighbor_list_holds_the_density_pairs(device, list_size):
-    """The list the number-density pass fills is, for every non-dummy particle, exactly the set of
-    j != i it sees within the largest radius of the model (brute force); a particle with more
-    neighbours than the list holds keeps its true count (and its first slots)."""
+def test_neighbor_list_matches_brute_force(device, list_size):
+    """The step's list is, for every non-dummy particle, exactly the set of j != i it sees within
+    the list radius (brute force); a particle with more neighbours than the list holds keeps its
+    true count (and its first slots). The build marks the list valid."""
     cfg = SolverConfig(sound_speed=C)
-    cloud = make_cloud(43, thresholds=lambda c: [cfg.re_ratio * c.d.max() * np.ones((1, 1))])
+    cloud = make_cloud(43, thresholds=lambda c: [np.full((1, 1), cfg.re_ratio * c.d.max() + LIST_SKIN)])
     s = setup(cloud, device, cfg)
-    nbr = filled_list(s, device, list_size)
-    qr = cfg.re_ratio * cloud.d.max()
+    radius = cfg.re_ratio * cloud.d.max() + LIST_SKIN
     r = np.linalg.norm(cloud.x[:, None, :] - cloud.x[None, :, :], axis=-1)
-    want = ref.sees(cloud.kind, cloud.body) & (r < qr) & ~np.eye(cloud.n, dtype=bool)
+    s.grid.build(s.x, radius)
+    nbr = filled_list(s, device, list_size, radius)
+    want = ref.sees(cloud.kind, cloud.body) & (r < radius) & ~np.eye(cloud.n, dtype=bool)
     count, index = nbr.count.numpy(), nbr.index.numpy()
     live = np.nonzero(cloud.kind != "dummy")[0]
-    assert np.any(count[live] > 6)  # the overflow case has particles past the list's end
+    assert int(nbr.ok.numpy()[0]) == 1 and np.any(count[live] > 6)
     for i in live:
         assert count[i] == np.count_nonzero(want[i]), f"particle {i}"
         got = set(index[: min(count[i], list_size), i].tolist())
         assert got <= set(np.nonzero(want[i])[0].tolist()) and len(got) == min(count[i], list_size)
+
+
+def test_neighbor_list_check(device):
+    """The list is given up as soon as one particle moves more than half the skin (or is non-finite)."""
+    cfg = SolverConfig(sound_speed=C)
+    cloud = make_cloud(44)
+    s = setup(cloud, device, cfg)
+    for shift, ok in ((0.49 * LIST_SKIN, 1), (0.51 * LIST_SKIN, 0), (math.nan, 0)):
+        nbr = filled_list(s, device, 64)
+        x = s.x.numpy().copy()  # (on the CPU numpy() is a view)
+        x[5, 1] += shift
+        moved = wp.array(x, dtype=wp.vec3, device=device)
+        ops.launch_check_neighbor_list(s.model, s.state.particle_count, s.x, moved, nbr)
+        assert int(nbr.ok.numpy()[0]) == ok, f"shift {shift}"
 
 
 @pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
@@ -366,7 +387,8 @@ def test_pressure_gradient(device, mode, alpha, list_size):
 
 
 # ============================================================================= viscosity
-def test_viscosity(device):
+@pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
+def test_viscosity(device, list_size):
     cfg = SolverConfig(sound_speed=C, nu=1.0e-3, re_ratio=2.1, re_lap_ratio=3.1)
     cloud = make_cloud(61, thresholds=lambda c: [cfg.re_lap_ratio * c.d[:, None]])
     s = setup(cloud, device, cfg)
@@ -374,7 +396,8 @@ def test_viscosity(device):
     vel[: s.n] = cloud.v
     vel[s.n:] = 50.0
     a_out = sentinel_vec3(s.cap, device)
-    ops.launch_viscosity(s.model, s.grid, s.state.particle_count, s.x, wp.array(vel, dtype=wp.vec3, device=device), a_out)
+    ops.launch_viscosity(s.model, s.grid, s.state.particle_count, s.x, wp.array(vel, dtype=wp.vec3, device=device), a_out,
+                         filled_list(s, device, list_size))
     lap_norm = ref.lattice_sums(cfg.re_ratio, cfg.re_lap_ratio)[2]
     want, scale = ref.viscosity(cloud.x, cloud.v, cloud.d, cloud.kind, body=cloud.body, nu=cfg.nu, re_lap_ratio=cfg.re_lap_ratio, lap_norm=lap_norm)
     fluid = cloud.kind == "fluid"  # rigid particles feel water only (and here some have none near)

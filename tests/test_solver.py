@@ -23,10 +23,10 @@ def test_hydrostatic_stage_list_is_minimal(device):
     sim = warpmps.Simulation("hydrostatic", device=device, **SMALL_HYDRO)
     # Exactly what still water needs: no rigid, friction, small-particle, emitter or outflow
     # stage, no p_hat pass (the default gradient does not use it).
-    assert sim.stages == ["clock", "grid", "viscosity", "predictor", "grid_predicted", "collision", "grid_star", "number_density", "pressure",
-                          "pressure_gradient", "corrector", "guard", "probes", "commit"]
+    assert sim.stages == ["clock", "grid", "neighbors", "viscosity", "predictor", "grid_predicted", "collision", "grid_star", "neighbors_check",
+                          "number_density", "pressure", "pressure_gradient", "corrector", "guard", "probes", "commit"]
     std = warpmps.Simulation("hydrostatic", device=device, pressure_gradient="standard", nu=0.0, collision="off",
-                             damping_time=0.0, **SMALL_HYDRO)
+                             damping_time=0.0, neighbor_list_size=0, **SMALL_HYDRO)
     assert std.stages == ["clock", "predictor", "grid_star", "number_density", "pressure", "pressure_min",
                           "pressure_gradient", "corrector", "guard", "probes", "commit"]
 
@@ -170,15 +170,39 @@ def test_smaller_grid_cells_give_the_same_dynamics(device):
 
 
 def test_neighbor_list_changes_speed_not_results(device):
-    """The shared neighbour list (full, overflowing into the grid fallback, or off) sums the same
-    pairs in the same order as the grid queries for particles of one size: bit-identical runs."""
-    runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, neighbor_list_size=k) for k in (64, 8, 0)]
+    """The step's neighbour list (full, overflowing into the grid fallback, or off) sums the same
+    pairs as the grid queries, in another order: the same run up to round-off (reasoning and
+    bound as in the reordering test, against a run whose start positions carry one round-off)."""
+    sizes = (64, 8, 0, 0)
+    runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, neighbor_list_size=k) for k in sizes]
+    c = runs[3]
+    x = c.state.particle_x.numpy()
+    n = c.particle_count
+    x[:n] = (x[:n] * (1.0 + 6e-8 * np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3)))).astype(np.float32)
+    c.state.particle_x.assign(x)
     for sim in runs:
         sim.run(0.02)
-    assert "number_density" in runs[0].solver.stages and runs[0].solver.neighbors.use == 1 and runs[2].solver.neighbors.use == 0
+    assert {"neighbors", "neighbors_check"} <= set(runs[0].solver.stages) and runs[0].solver.neighbors.use == 1
+    assert runs[2].solver.neighbors.use == 0 and "neighbors" not in runs[2].solver.stages
+    assert int(runs[0].solver.neighbors.ok.numpy()[0]) == 1  # the last step used the list on x* too
+    assert len({sim.steps for sim in runs}) == 1
     xs = [sim.positions()[np.argsort(sim.ids())] for sim in runs]
-    assert runs[0].steps == runs[1].steps == runs[2].steps
-    assert np.array_equal(xs[0], xs[2]) and np.array_equal(xs[1], xs[2])
+    d_roundoff = np.max(np.abs(xs[2] - xs[3]))
+    for k, xk in zip(sizes[:2], xs[:2]):
+        d = np.max(np.abs(xk - xs[2]))
+        assert d <= 10.0 * d_roundoff, f"list of {k} vs none: {d:.3g} m; round-off perturbation: {d_roundoff:.3g} m"
+    assert d_roundoff < 1e-2 * 0.02
+
+
+def test_neighbor_list_falls_back_when_particles_move_past_the_skin(device):
+    """A step whose particles move further than half the skin from x(t) leaves the list for the grid on x*."""
+    sim = warpmps.Simulation("dam_break", device=device, d0=0.02, neighbor_skin=1e-6)
+    sim.step(3)
+    assert int(sim.solver.neighbors.ok.numpy()[0]) == 0  # the falling column moved more than 5e-7 d0
+    ref = warpmps.Simulation("dam_break", device=device, d0=0.02, neighbor_list_size=0)
+    ref.step(3)
+    # on x* every pass took the grid, as without a list; viscosity on x(t) still used the list (another order)
+    assert np.max(np.abs(sim.positions() - ref.positions())) < 1e-6 * 0.02
 
 
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")

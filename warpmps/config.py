@@ -97,10 +97,14 @@ class SolverConfig:
         grid_cell_fraction: hash-grid cell size as a fraction of the largest query radius, in
             [0.25, 1]: 1 visits 3 x 3 x 3 cells per query, 0.5 visits 5 x 5 x 5 smaller ones
             (fewer candidates to test; see benchmarks/throughput.py --cell-fraction).
-        neighbor_list_size: slots per particle of the neighbour list that the number-density pass
-            fills for the passes after it on the same positions (p_hat, pressure gradient), in
+        neighbor_list_size: slots per particle of the step's neighbour list, built once per step
+            on x(t) and used by viscosity, number density, p_hat and the pressure gradient, in
             [0, 1024]; 0: no list, every pass queries the hash grid. A particle with more
-            neighbours than this is handled by the grid, so the size changes speed, not results.
+            neighbours than this is handled by the grid: the size changes speed, not the pairs.
+        neighbor_skin: the list's skin as a fraction of the largest particle diameter, in
+            (0, 1]: the list holds pairs within the largest influence radius plus the skin, and
+            stays in use on x* while no particle has moved more than half the skin (else the
+            passes query the grid on x* for that step).
     """
 
     eos: str = "linear"
@@ -137,6 +141,7 @@ class SolverConfig:
     grid_dim: int = 128
     grid_cell_fraction: float = 1.0
     neighbor_list_size: int = 64
+    neighbor_skin: float = 0.1
 
     def __post_init__(self):
         check_choice("eos", self.eos, ("linear", "tait"))
@@ -182,6 +187,7 @@ class SolverConfig:
         check_range("grid_dim", self.grid_dim, 8, 1024)
         check_range("grid_cell_fraction", self.grid_cell_fraction, 0.25, 1.0)
         check_range("neighbor_list_size", self.neighbor_list_size, 0, 1024)
+        check_range("neighbor_skin", self.neighbor_skin, 0.0, 1.0, lo_open=True)
 
     def check_time_step(self, d0: float, sound_speed: float):
         """Reject a fixed dt above the stability bound 0.25 d0 / c."""

@@ -23,30 +23,41 @@ def no_neighbor_list(device):
     """A disabled :class:`NeighborList` (the passes query the hash grid); made once per device."""
     key = str(device)
     if key not in _NO_LIST:
-        nl = neighbors.NeighborList()
-        nl.use = 0
-        nl.max_neighbors = 0
-        nl.count = wp.zeros(1, dtype=wp.int32, device=device)
-        nl.index = wp.zeros((1, 1), dtype=wp.int32, device=device)
-        _NO_LIST[key] = nl
+        _NO_LIST[key] = neighbor_list(1, 1, 0.0, 0.0, device, use=False)
     return _NO_LIST[key]
 
 
-def neighbor_list(capacity, max_neighbors, device):
-    """A NeighborList of max_neighbors slots per particle (index is [max_neighbors, capacity])."""
+def neighbor_list(capacity, max_neighbors, radius, half_skin, device, use=True):
+    """A NeighborList of max_neighbors slots per particle (index is [max_neighbors, capacity]),
+    built within radius (m, the largest influence radius plus the skin), valid while no particle
+    has moved more than half_skin (m)."""
     nl = neighbors.NeighborList()
-    nl.use = 1
+    nl.use = 1 if use else 0
     nl.max_neighbors = int(max_neighbors)
+    nl.radius = float(radius)
+    nl.half_skin = float(half_skin)
     nl.count = wp.zeros(capacity, dtype=wp.int32, device=device)
     nl.index = wp.zeros((int(max_neighbors), capacity), dtype=wp.int32, device=device)
+    nl.ok = wp.zeros(1, dtype=wp.int32, device=device)
     return nl
 
 
+def _nbr(model, nbr):
+    return nbr if nbr is not None else no_neighbor_list(model.device)
+
+
+def launch_build_neighbor_list(model, grid, count, x, nbr):
+    _launch(neighbors.build_neighbor_list, model.capacity, [grid.id, count, model.particle_kind, model.particle_body, x], [nbr], model.device)
+
+
+def launch_check_neighbor_list(model, count, x_ref, x, nbr):
+    _launch(neighbors.check_neighbor_list, model.capacity, [count, x_ref, x], [nbr], model.device)
+
+
 def launch_number_density(model, grid, count, x, n_out, nbr=None):
-    """n* (eq. 8); with nbr, also fills that neighbour list."""
     _launch(number_density.number_density, model.capacity,
-            [grid.id, count, model.params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x],
-            [n_out, nbr if nbr is not None else no_neighbor_list(model.device)], model.device)
+            [grid.id, count, model.params, _nbr(model, nbr), model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x],
+            [n_out], model.device)
 
 
 def launch_pressure(model, count, n, p_out):
@@ -55,18 +66,18 @@ def launch_pressure(model, count, n, p_out):
 
 def launch_pressure_min(model, grid, count, x, p, p_min_out, nbr=None):
     _launch(pressure_min.pressure_min, model.capacity,
-            [grid.id, count, model.params, nbr if nbr is not None else no_neighbor_list(model.device), model.particle_kind, model.particle_body, model.particle_diameter, x, p], [p_min_out], model.device)
+            [grid.id, count, model.params, _nbr(model, nbr), model.particle_kind, model.particle_body, model.particle_diameter, x, p], [p_min_out], model.device)
 
 
 def launch_pressure_gradient(model, grid, count, mode, alpha_rho_c_d, x, v, p, p_min, a_out, nbr=None):
     _launch(pressure_gradient.pressure_gradient, model.capacity,
-            [grid.id, count, model.params, nbr if nbr is not None else no_neighbor_list(model.device), int(mode), float(alpha_rho_c_d), model.d0, model.particle_kind, model.particle_body, model.particle_diameter,
+            [grid.id, count, model.params, _nbr(model, nbr), int(mode), float(alpha_rho_c_d), model.d0, model.particle_kind, model.particle_body, model.particle_diameter,
              model.particle_volume, model.particle_density, x, v, p, p_min], [a_out], model.device)
 
 
-def launch_viscosity(model, grid, count, x, v, a_out):
+def launch_viscosity(model, grid, count, x, v, a_out, nbr=None):
     _launch(viscosity.viscosity, model.capacity,
-            [grid.id, count, model.params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x, v], [a_out], model.device)
+            [grid.id, count, model.params, _nbr(model, nbr), model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x, v], [a_out], model.device)
 
 
 def launch_predictor(model, count, dt, time, x, v, a_visc, x_star, v_star):

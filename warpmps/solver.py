@@ -3,13 +3,15 @@
 One step, in the order of the method (BRIEF sections 2-3):
 
     clock            dt from the CFL, sound-speed and viscous limits, on the device
-    grid             hash grid on x(t)                           (only with viscosity)
+    grid             hash grid on x(t)                           (with viscosity or the neighbour list)
+    neighbors        the step's neighbour list on x(t), radius plus skin (unless neighbor_list_size = 0)
     viscosity        nu <lap u> (eq. 3-4)                        (only if nu > 0)
     predictor        u* = u + dt (nu lap u + g),  x* = x + dt u*
     grid_predicted   hash grid on the predicted positions            (only with collisions)
     collision        Koshizuka & Oka collision model -> (x*, u*)     (only with collisions)
-    grid_star        hash grid on x*
-    number_density   n*(x*) (eq. 8); fills the neighbour list of x* for the passes below
+    grid_star        hash grid on x* (the passes' fallback where the list does not hold)
+    neighbors_check  the list stays in use on x* only if no particle moved more than half the skin
+    number_density   n*(x*) (eq. 8)
     pressure         p = EOS(n*)
     body_pressure    body particles take the water's extrapolated pressure (only with bodies and water)
     pressure_min     p_hat (only for the "standard" gradient)
@@ -42,7 +44,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .kernels import body_pressure, collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, number_density, pressure, pressure_gradient, pressure_min, timestep, viscosity
+from .kernels import body_pressure, collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, neighbors, number_density, pressure, pressure_gradient, pressure_min, timestep, viscosity
 from .kernels.timestep import TimestepParams
 from .state import COUNTERS
 
@@ -119,12 +121,14 @@ class Solver:
 
         self.grid = wp.HashGrid(cfg.grid_dim, cfg.grid_dim, cfg.grid_dim, device=dev)
         self.grid.reserve(cap)
-        # the neighbour list the number-density pass fills for the passes after it on x*
-        self.neighbors = (ops.neighbor_list(cap, cfg.neighbor_list_size, dev) if cfg.neighbor_list_size > 0
+        # the step's neighbour list (built on x(t), used by the passes on x(t) and x*)
+        r_max = max(model.params.query_radius, model.params.lap_query_radius)
+        skin = cfg.neighbor_skin * model.params.query_radius / model.params.re_ratio  # a fraction of d_max
+        self.neighbors = (ops.neighbor_list(cap, cfg.neighbor_list_size, r_max + skin, 0.5 * skin, dev) if cfg.neighbor_list_size > 0
                           else ops.no_neighbor_list(dev))
-        # Cell size: the largest radius any pass queries (times grid_cell_fraction), so a query
-        # visits 3x3x3 cells (or 5x5x5 at one half).
-        self.cell_size = cfg.grid_cell_fraction * max(model.params.query_radius, model.params.lap_query_radius)
+        # Cell size: the largest radius any pass queries (the list's, with its skin), times
+        # grid_cell_fraction, so a query visits 3 x 3 x 3 cells (or 5 x 5 x 5 at one half).
+        self.cell_size = cfg.grid_cell_fraction * (self.neighbors.radius if self.neighbors.use else r_max)
 
         ts = TimestepParams()
         ts.fixed = 1 if cfg.dt_mode == "fixed" else 0
@@ -153,9 +157,13 @@ class Solver:
         c = s.particle_count
         st = []
         st.append(Stage("clock", lambda: ops.launch_compute_dt(m, self.ts_params, s.time, self.time_end, self.guard_key, self.speed_max, s.dt), [timestep]))
-        if cfg.nu > 0.0:
+        nbr = self.neighbors
+        if cfg.nu > 0.0 or nbr.use:
             st.append(Stage("grid", lambda: self.grid.build(s.particle_x, self.cell_size)))
-            st.append(Stage("viscosity", lambda: ops.launch_viscosity(m, self.grid, c, s.particle_x, s.particle_v, self.a_visc), [viscosity]))
+        if nbr.use:
+            st.append(Stage("neighbors", lambda: ops.launch_build_neighbor_list(m, self.grid, c, s.particle_x, nbr), [neighbors]))
+        if cfg.nu > 0.0:
+            st.append(Stage("viscosity", lambda: ops.launch_viscosity(m, self.grid, c, s.particle_x, s.particle_v, self.a_visc, nbr), [viscosity]))
         if cfg.collision == "on":
             # predictor -> (x_new, v_new) used as scratch; collision on their grid -> (x*, v*)
             st.append(Stage("predictor", lambda: ops.launch_predictor(m, c, s.dt, s.time, s.particle_x, s.particle_v, self.a_visc, self.x_new, self.v_new), [integration]))
@@ -165,17 +173,19 @@ class Solver:
         else:
             st.append(Stage("predictor", lambda: ops.launch_predictor(m, c, s.dt, s.time, s.particle_x, s.particle_v, self.a_visc, self.x_star, self.v_star), [integration]))
         st.append(Stage("grid_star", lambda: self.grid.build(self.x_star, self.cell_size)))
-        st.append(Stage("number_density", lambda: ops.launch_number_density(m, self.grid, c, self.x_star, self.n_new, self.neighbors), [number_density]))
+        if nbr.use:
+            st.append(Stage("neighbors_check", lambda: ops.launch_check_neighbor_list(m, c, s.particle_x, self.x_star, nbr), [neighbors]))
+        st.append(Stage("number_density", lambda: ops.launch_number_density(m, self.grid, c, self.x_star, self.n_new, nbr), [number_density]))
         st.append(Stage("pressure", lambda: ops.launch_pressure(m, c, self.n_new, self.p_new), [pressure]))
         if m.body_count and "fluid" in m.kinds_present:
             st.append(Stage("body_pressure", lambda: ops.launch_body_pressure(m, self.grid, c, self.x_star, self.p_new), [body_pressure]))
         mode = {"standard": 0, "symmetric": 1, "conservative": 2}[cfg.pressure_gradient]
         if mode == 0:
             self.p_min = wp.zeros(m.capacity, dtype=float, device=m.device)
-            st.append(Stage("pressure_min", lambda: ops.launch_pressure_min(m, self.grid, c, self.x_star, self.p_new, self.p_min, self.neighbors), [pressure_min]))
+            st.append(Stage("pressure_min", lambda: ops.launch_pressure_min(m, self.grid, c, self.x_star, self.p_new, self.p_min, nbr), [pressure_min]))
         arcd = cfg.artificial_viscosity * cfg.rho0 * m.sound_speed * m.d0
         st.append(Stage("pressure_gradient", lambda: ops.launch_pressure_gradient(m, self.grid, c, mode, arcd, self.x_star, self.v_star,
-                                                                                  self.p_new, self.p_min, self.a_p, self.neighbors), [pressure_gradient]))
+                                                                                  self.p_new, self.p_min, self.a_p, nbr), [pressure_gradient]))
         st.append(Stage("corrector", lambda: ops.launch_corrector(m, c, s.dt, self.x_star, self.v_star, self.a_p, self.x_new, self.v_new), [integration]))
         if cfg.damping_time > 0.0:
             st.append(Stage("damping", lambda: ops.launch_damping(m, c, cfg.damping_time, cfg.damping_tau, s.time, s.dt, self.v_new), [damping]))

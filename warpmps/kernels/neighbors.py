@@ -1,11 +1,13 @@
-"""Neighbour lists from the hash grid, for checks and diagnostics.
+"""Neighbour lists from the hash grid.
 
-The solver's passes query ``wp.HashGrid`` directly; this kernel writes, for every active particle,
-the indices of all other active particles with |x_j - x_i| < radius into a padded list, so that a
-test can compare the grid's answer with brute force.
+``collect_neighbors`` writes, for every active particle, the indices of all other active particles
+with |x_j - x_i| < radius into a padded list, so that a test can compare the grid's answer with
+brute force. :class:`NeighborList` is the list the solver's passes share within a step.
 """
 
 import warp as wp
+
+from .common import DUMMY, sees
 
 
 @wp.kernel
@@ -35,26 +37,86 @@ def collect_neighbors(
 
 @wp.struct
 class NeighborList:
-    """Neighbours shared by the passes of one step on the same positions (x*).
+    """Neighbours of one step, shared by all its pair passes (Verlet list with a skin).
 
-    The number-density pass (eq. 8) writes, for every particle i, the slots j it sums over (every
-    j it sees with |x_j - x_i| < query_radius, the largest radius of the model) into
-    ``index[k, i]`` (column-major: the k-th neighbours of consecutive particles are adjacent in
-    memory) and their number into ``count[i]``. The passes that follow on the same positions (p_hat,
-    body pressure, pressure gradient) iterate over that list instead of the hash grid's cells:
-    every pair they need is in it, since each sums over a subset of those pairs within a radius
-    no larger than query_radius. A particle with more than ``max_neighbors`` neighbours keeps its
-    true count and those passes query the hash grid for it instead, so the answer never depends
-    on the list's size. ``use`` = 0 disables the list (the passes query the grid).
+    Built once per step on the positions x(t) at the step's start: for every particle i, the
+    slots j it sees (:func:`.common.sees`) with |x_j - x_i| < radius + skin, where radius is the
+    largest influence radius of the model, go to ``index[k, i]`` (column-major: the k-th
+    neighbours of consecutive particles are adjacent in memory) and their number to ``count[i]``.
+    Every pass of the step (viscosity on x(t), collision on the predicted positions, number
+    density, p_hat and pressure gradient on x*) sums over a subset of those pairs within at most
+    ``radius``, on positions that have moved from x(t) by at most half the skin: ``ok[0]`` is set
+    to 1 at the build and to 0 by :func:`check_neighbor_list` as soon as any particle has moved
+    further, and from then on the passes query the hash grid instead. A particle with more than
+    ``max_neighbors`` neighbours keeps its true count and is always handled by the grid. So the
+    list changes which candidates are visited, never the set of pairs summed. ``use`` = 0
+    disables it.
     """
 
     use: int
     max_neighbors: int
+    radius: float  # list radius: the largest influence radius plus the skin (m)
+    half_skin: float  # the largest displacement from x(t) the list stays valid for (m)
     count: wp.array(dtype=wp.int32)
     index: wp.array2d(dtype=wp.int32)
+    ok: wp.array(dtype=wp.int32)
 
 
 @wp.func
 def listed(nbr: NeighborList, i: int):
-    """Whether particle i's neighbours are all in the list."""
-    return nbr.use != 0 and nbr.count[i] <= nbr.max_neighbors
+    """Whether particle i's neighbours are all in a valid list."""
+    if nbr.use == 0:
+        return False
+    return nbr.ok[0] != 0 and nbr.count[i] <= nbr.max_neighbors
+
+
+@wp.kernel
+def build_neighbor_list(
+    grid: wp.uint64,
+    count: wp.array(dtype=wp.int32),
+    particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
+    particle_x: wp.array(dtype=wp.vec3),
+    nbr: NeighborList,
+):
+    """nbr.index[:, i] = { j != i active : sees(i, j), |x_j - x_i| < nbr.radius }; nbr.ok = 1."""
+    i = wp.tid()
+    if i == 0:
+        nbr.ok[0] = 1
+    if i >= count[0]:
+        return
+    ki = particle_kind[i]
+    if ki == DUMMY:  # dummies have no sums of their own
+        nbr.count[i] = 0
+        return
+    bi = particle_body[i]
+    xi = particle_x[i]
+    rl = nbr.radius
+    k = int(0)
+    for j in wp.hash_grid_query(grid, xi, rl):
+        rij = particle_x[j] - xi
+        if not (wp.dot(rij, rij) < rl * rl) or j == i or j >= count[0]:
+            continue
+        if not sees(ki, particle_kind[j], bi, particle_body[j]):
+            continue
+        if k < nbr.max_neighbors:
+            nbr.index[k, i] = j
+        k += 1
+    nbr.count[i] = k
+
+
+@wp.kernel
+def check_neighbor_list(
+    count: wp.array(dtype=wp.int32),
+    particle_x_ref: wp.array(dtype=wp.vec3),
+    particle_x: wp.array(dtype=wp.vec3),
+    nbr: NeighborList,
+):
+    """nbr.ok = 0 if any particle is further than half the skin from where the list was built
+    (a non-finite position counts as too far)."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    dx = particle_x[i] - particle_x_ref[i]
+    if not (wp.dot(dx, dx) <= nbr.half_skin * nbr.half_skin):
+        nbr.ok[0] = 0
