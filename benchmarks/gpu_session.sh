@@ -6,6 +6,9 @@
 #   PHASE=bench   throughput 0.25M-16M (benchmarks/throughput.py) and the finer dam-break runs
 #   PHASE=compare throughput of this checkout against an older package in $BASELINE (PYTHONPATH), on
 #                 the dam-break block ($SIZES) and the bridge case, with stage breakdowns, in one file
+#   PHASE=one     what one call can hold, most important first: throughput at 1M and the bridge
+#                 10 s run (this checkout), the CUDA tests of the solver and physics, then the
+#                 baseline ($BASELINE) and no-list throughput, and the bridge's stage breakdown
 #   PHASE=hydro   the hydrostatic case over resolutions ($HYDRO_D0) and sound Courant numbers ($HYDRO_CS):
 #                 how much its probes depend on the round-off path
 # Run from the project root with warp importable.
@@ -44,6 +47,18 @@ compare)
     timeout ${T_BENCH:-200} python3 benchmarks/throughput.py --device cuda --label new --case bridge --steps 200 --stages --cell-fraction $frac --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
   done
   grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], r['cell_fraction'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
+  ;;
+one)
+  tp() { timeout "$1" python3 benchmarks/throughput.py --device cuda --steps 100 --stages --json "$OUT/throughput.json" "${@:2}" >> "$OUT/throughput.log" 2>&1; }
+  tp 120 --label new --particles 1000000
+  timeout ${T_BRIDGE:-130} python3 benchmarks/bridge_run.py --device cuda --duration 10 --max-wall ${MAX_WALL:-100} --print-every 40 --out "$OUT/bridge" > "$OUT/bridge.log" 2>&1
+  tail -3 "$OUT/bridge.log" | cut -c1-400
+  timeout ${T_TESTS:-200} python3 -m pytest -q -ra -x -k cuda tests/test_solver.py tests/test_physics.py > "$OUT/pytest_cuda.log" 2>&1
+  tail -4 "$OUT/pytest_cuda.log"
+  [ -n "${BASELINE:-}" ] && PYTHONPATH=$BASELINE:${PYTHONPATH:-} tp 100 --label baseline --particles 1000000
+  tp 60 --label new_nolist --set neighbor_list_size=0 --particles 1000000
+  tp 60 --label new --case bridge --steps 200
+  grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
   ;;
 hydro)
   for d0 in ${HYDRO_D0:-0.025 0.02 0.0167 0.0125}; do for cs in ${HYDRO_CS:-0.19 0.2 0.21}; do
