@@ -232,7 +232,7 @@ def test_number_density_pair_values(device):
     assert_untouched(n_out, 5, "number_density")
 
 
-@pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
+@pytest.mark.parametrize("list_size", [0, 1024, 6], ids=["grid", "list", "list_overflow"])
 @pytest.mark.parametrize("re_ratio", [2.1, 3.0])
 def test_number_density(device, re_ratio, list_size):
     cloud = make_cloud(21, thresholds=lambda c: [re_ratio * c.d[:, None]])
@@ -289,6 +289,11 @@ def filled_list(s, device, size, radius=None):
     r = radius if radius is not None else max(p.query_radius, p.lap_query_radius) + LIST_SKIN
     nbr = ops.neighbor_list(s.cap, size, r, 0.5 * LIST_SKIN, device)
     ops.launch_build_neighbor_list(s.model, s.grid, s.state.particle_count, s.x, nbr)
+    count = nbr.count.numpy()[: s.n]
+    if size >= 1024:  # the test's cloud is dense: with room for all, every particle takes the list path
+        assert np.all(count <= size) and np.count_nonzero(count) > s.n // 2
+    else:  # overflow variant: most particles take the grid fallback, some (few neighbours) the list
+        assert np.count_nonzero(count > size) > s.n // 2
     return nbr
 
 
@@ -328,7 +333,43 @@ def test_neighbor_list_check(device):
         assert int(nbr.ok.numpy()[0]) == ok, f"shift {shift}"
 
 
-@pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
+@pytest.mark.parametrize("moved", [0.45, 3.0], ids=["within_half_skin", "past_the_skin"])
+def test_neighbor_list_on_moved_positions(device, moved):
+    """The skin: a list built on x serves positions moved by up to half the skin with the same
+    pairs as the grid on the moved positions (number density, p_hat, pressure gradient); moved
+    further, the check gives the list up and the passes take the grid, with the same result."""
+    cfg = SolverConfig(sound_speed=C)
+    cloud = make_cloud(47)
+    s = setup(cloud, device, cfg)
+    nbr = filled_list(s, device, 1024)  # built on the cloud's positions
+    rng = np.random.default_rng(3)
+    dirs = rng.normal(size=(s.n, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    x = s.x.numpy().copy()
+    x[: s.n] += (moved * 0.5 * LIST_SKIN * dirs).astype(np.float32)
+    xm = wp.array(x, dtype=wp.vec3, device=device)
+    ops.launch_check_neighbor_list(s.model, s.state.particle_count, s.x, xm, nbr)
+    assert int(nbr.ok.numpy()[0]) == (1 if moved < 1 else 0)
+    grid = wp.HashGrid(16, 16, 16, device=device)
+    grid.build(xm, cfg.re_ratio * float(cloud.d.max()))
+    p = wp.array(padded(random_pressure(cloud, rng), s.cap, 1e7), dtype=float, device=device)
+    v = wp.zeros(s.cap, dtype=wp.vec3, device=device)
+    outs = []
+    for lst in (nbr, None):
+        n_out, pm_out, a_out = sentinel_scalar(s.cap, device), sentinel_scalar(s.cap, device), sentinel_vec3(s.cap, device)
+        ops.launch_number_density(s.model, grid, s.state.particle_count, xm, n_out, lst)
+        ops.launch_pressure_min(s.model, grid, s.state.particle_count, xm, p, pm_out, lst)
+        ops.launch_pressure_gradient(s.model, grid, s.state.particle_count, 1, 0.0, xm, v, p, pm_out, a_out, lst)
+        outs.append([o.numpy()[: s.n] for o in (n_out, pm_out, a_out)])
+    (n1, pm1, a1), (n2, pm2, a2) = outs
+    assert np.any(n2 > 0)
+    assert np.array_equal(pm1, pm2)  # a minimum over the same pairs is exact
+    # sums over the same pairs in another order: float32 round-off of a few dozen terms
+    np.testing.assert_allclose(n1, n2, rtol=1e-5, atol=1e-6 * np.abs(n2).max())
+    np.testing.assert_allclose(a1, a2, rtol=1e-4, atol=1e-5 * np.abs(a2).max())
+
+
+@pytest.mark.parametrize("list_size", [0, 1024, 6], ids=["grid", "list", "list_overflow"])
 def test_pressure_min(device, list_size):
     cfg = SolverConfig(sound_speed=C)
     cloud = make_cloud(41, thresholds=lambda c: [cfg.re_ratio * c.d[:, None]])
@@ -347,7 +388,7 @@ def test_pressure_min(device, list_size):
 
 
 # ============================================================================= pressure gradient
-@pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
+@pytest.mark.parametrize("list_size", [0, 1024, 6], ids=["grid", "list", "list_overflow"])
 @pytest.mark.parametrize("alpha", [0.0, 0.05])
 @pytest.mark.parametrize("mode", [0, 1, 2], ids=["standard", "symmetric", "conservative"])
 def test_pressure_gradient(device, mode, alpha, list_size):
@@ -387,7 +428,7 @@ def test_pressure_gradient(device, mode, alpha, list_size):
 
 
 # ============================================================================= viscosity
-@pytest.mark.parametrize("list_size", [0, 64, 6], ids=["grid", "list", "list_overflow"])
+@pytest.mark.parametrize("list_size", [0, 1024, 6], ids=["grid", "list", "list_overflow"])
 def test_viscosity(device, list_size):
     cfg = SolverConfig(sound_speed=C, nu=1.0e-3, re_ratio=2.1, re_lap_ratio=3.1)
     cloud = make_cloud(61, thresholds=lambda c: [cfg.re_lap_ratio * c.d[:, None]])

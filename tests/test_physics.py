@@ -43,10 +43,11 @@ def test_hydrostatic(device):
 def test_hydrostatic_pressure(device):
     """Probe pressures vs rho g h at the model's static equilibrium, reached by damped relaxation.
 
-    Velocity damping (tau = 5 ms) for the whole run exerts no force on particles at rest, so the
-    state it settles to is a static solution of the model's equations and its pressure field is
-    the model's hydrostatic answer; the damping only keeps the relaxation from taking the
-    round-off-dependent path of the undamped run (docs/validation.md)."""
+    Velocity damping (tau = 5 ms) for the whole run vanishes with the velocity, so the state it
+    relaxes to is a static solution of the model's equations and its pressure field the model's
+    hydrostatic answer; the damping keeps the relaxation from taking the round-off-dependent path
+    of the undamped run (docs/validation.md). It is not perfectly still: the fastest particles
+    move at 0.03-0.04 m/s at 0.6-1.0 s (measured), so the probes average over 0.4 s."""
     sim = warpmps.Simulation("hydrostatic", device=device, duration=1.0, settle_time=0.6, damping_time=1.0, damping_tau=0.005)
     sim.run()
     t = sim.series_array("time")

@@ -195,14 +195,14 @@ def test_neighbor_list_changes_speed_not_results(device):
 
 
 def test_neighbor_list_falls_back_when_particles_move_past_the_skin(device):
-    """A step whose particles move further than half the skin from x(t) leaves the list for the grid on x*."""
+    """In the solver, a step whose particles move further than half the skin from x(t) marks the
+    list invalid on x* (the passes then take the grid: tests/test_kernels.py checks the results)."""
     sim = warpmps.Simulation("dam_break", device=device, d0=0.02, neighbor_skin=1e-6)
     sim.step(3)
     assert int(sim.solver.neighbors.ok.numpy()[0]) == 0  # the falling column moved more than 5e-7 d0
-    ref = warpmps.Simulation("dam_break", device=device, d0=0.02, neighbor_list_size=0)
-    ref.step(3)
-    # on x* every pass took the grid, as without a list; viscosity on x(t) still used the list (another order)
-    assert np.max(np.abs(sim.positions() - ref.positions())) < 1e-6 * 0.02
+    sim = warpmps.Simulation("dam_break", device=device, d0=0.02)
+    sim.step(3)
+    assert int(sim.solver.neighbors.ok.numpy()[0]) == 1  # with the default skin (0.05 d0 per step) it holds
 
 
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")

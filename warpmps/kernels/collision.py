@@ -50,9 +50,10 @@ def collision(
     di = particle_diameter[i]
     mi = particle_density[i] * particle_volume[i]
     dv = wp.vec3(0.0)
-    # the largest collision distance of i: alpha (d_i + d_max) / 2, with d_max = query_radius / re_ratio;
+    # the largest collision distance of i: alpha (d_i + d_max) / 2, with d_max = query_radius / re_ratio
+    # (widened by 1e-4 so that float32 rounding of that quotient never cuts a partner of size d_max);
     # querying with it visits only the cells that can hold a colliding partner
-    cut = alpha * 0.5 * (di + params.query_radius / params.re_ratio)
+    cut = 1.0001 * alpha * 0.5 * (di + params.query_radius / params.re_ratio)
     for j in wp.hash_grid_query(grid, xi, cut):
         rij = particle_x[j] - xi  # distance first (see number_density)
         r2 = wp.dot(rij, rij)

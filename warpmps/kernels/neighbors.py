@@ -43,9 +43,10 @@ class NeighborList:
     slots j it sees (:func:`.common.sees`) with |x_j - x_i| < radius + skin, where radius is the
     largest influence radius of the model, go to ``index[k, i]`` (column-major: the k-th
     neighbours of consecutive particles are adjacent in memory) and their number to ``count[i]``.
-    Every pass of the step (viscosity on x(t), collision on the predicted positions, number
-    density, p_hat and pressure gradient on x*) sums over a subset of those pairs within at most
-    ``radius``, on positions that have moved from x(t) by at most half the skin: ``ok[0]`` is set
+    Dummy particles get an empty list (they have no sums of their own). The passes that use it
+    (viscosity on x(t); number density, p_hat and pressure gradient on x*; the collision pass
+    queries the grid with its own small radius) each sum over a subset of those pairs within at
+    most ``radius``, on positions that have moved from x(t) by at most half the skin: ``ok[0]`` is set
     to 1 at the build and to 0 by :func:`check_neighbor_list` as soon as any particle has moved
     further, and from then on the passes query the hash grid instead. A particle with more than
     ``max_neighbors`` neighbours keeps its true count and is always handled by the grid. So the
