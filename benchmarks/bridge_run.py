@@ -75,7 +75,8 @@ def main():
            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), "duration_s": sim.time,
            "wall_s": wall, "sim_wall_time_s": sim.wall_time, "build_s": t_build, "compile_s": t_compile, "steps": sim.steps,
            "particles_initial": sim.model.initial_count, "particles_final": sim.particle_count, "capacity": sim.model.capacity,
-           "stopped": str(trip) if trip is not None else None, "fates": sim.fates()}
+           "stopped": str(trip) if trip is not None else None, "fates": sim.fates(),
+           "neighbor_fallback_steps": getattr(sim.solver, "neighbor_fallbacks", None)}
     if dev.is_cuda and wp.is_mempool_enabled(dev):
         row["gpu_mem_used_bytes"] = int(wp.get_mempool_used_mem_current(dev))
     with open(os.path.join(args.out, f"{args.case}.json"), "w") as f:

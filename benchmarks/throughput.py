@@ -92,7 +92,8 @@ def main():
         total = sim.particle_count
         row = {"label": args.label, "case": args.case, "device": str(dev), "card": dev.name if dev.is_cuda else "cpu", "warp": wp.config.version, "particles": total,
                "fluid": sim.model.kind_count("fluid"), "steps": args.steps, "seconds": el,
-               "particle_steps_per_s": total * args.steps / el, "ms_per_step": 1e3 * el / args.steps, "cell_fraction": frac, "set": args.set}
+               "particle_steps_per_s": total * args.steps / el, "ms_per_step": 1e3 * el / args.steps, "cell_fraction": frac, "set": args.set,
+               "neighbor_fallback_steps": getattr(sim.solver, "neighbor_fallbacks", None)}
         if args.stages:
             row["stage_ms"] = stage_times(sim, max(5, args.steps // 10))
         if dev.is_cuda:

@@ -200,9 +200,11 @@ def test_neighbor_list_falls_back_when_particles_move_past_the_skin(device):
     sim = warpmps.Simulation("dam_break", device=device, d0=0.02, neighbor_skin=1e-6)
     sim.step(3)
     assert int(sim.solver.neighbors.ok.numpy()[0]) == 0  # the falling column moved more than 5e-7 d0
+    assert sim.solver.neighbor_fallbacks == 2  # steps 1 and 2, counted at the builds of steps 2 and 3
     sim = warpmps.Simulation("dam_break", device=device, d0=0.02)
     sim.step(3)
     assert int(sim.solver.neighbors.ok.numpy()[0]) == 1  # with the default skin (0.05 d0 per step) it holds
+    assert sim.solver.neighbor_fallbacks == 0
 
 
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")

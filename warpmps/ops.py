@@ -38,7 +38,8 @@ def neighbor_list(capacity, max_neighbors, radius, half_skin, device, use=True):
     nl.half_skin = float(half_skin)
     nl.count = wp.zeros(capacity, dtype=wp.int32, device=device)
     nl.index = wp.zeros((int(max_neighbors), capacity), dtype=wp.int32, device=device)
-    nl.ok = wp.zeros(1, dtype=wp.int32, device=device)
+    nl.ok = wp.ones(1, dtype=wp.int32, device=device)
+    nl.fallbacks = wp.zeros(1, dtype=wp.int32, device=device)
     return nl
 
 

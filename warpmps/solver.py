@@ -261,6 +261,12 @@ class Solver:
         ops.launch_advance_clock(m, self.guard_key, s.dt, self.time_end, self.x_new, self.v_new, s.time, s.step, self.trip_xv, self.trip_dt)
 
     @property
+    def neighbor_fallbacks(self):
+        """Steps (up to the previous one) whose passes on x* queried the grid because a particle
+        had moved more than half the neighbour list's skin (one small read from the device)."""
+        return int(self.neighbors.fallbacks.numpy()[0]) if self.neighbors.use else 0
+
+    @property
     def stages(self):
         """Names of the stages of one step, in order."""
         return [st.name for st in self._stages]

@@ -61,6 +61,7 @@ class NeighborList:
     count: wp.array(dtype=wp.int32)
     index: wp.array2d(dtype=wp.int32)
     ok: wp.array(dtype=wp.int32)
+    fallbacks: wp.array(dtype=wp.int32)  # steps whose passes on x* had to take the grid (counted at the next build)
 
 
 @wp.func
@@ -80,9 +81,12 @@ def build_neighbor_list(
     particle_x: wp.array(dtype=wp.vec3),
     nbr: NeighborList,
 ):
-    """nbr.index[:, i] = { j != i active : sees(i, j), |x_j - x_i| < nbr.radius }; nbr.ok = 1."""
+    """nbr.index[:, i] = { j != i active : sees(i, j), |x_j - x_i| < nbr.radius }; nbr.ok = 1
+    (after counting the previous step in nbr.fallbacks if its list had been given up)."""
     i = wp.tid()
     if i == 0:
+        if nbr.ok[0] == 0:
+            nbr.fallbacks[0] = nbr.fallbacks[0] + 1
         nbr.ok[0] = 1
     if i >= count[0]:
         return
