@@ -253,3 +253,15 @@ def test_cpu_matches_recorded_cuda_run(name):
         x_cpu = np.concatenate([x_cpu[~new], canonical(x_cpu[new])])
     err = np.max(np.abs(x_rec - x_cpu))
     assert err < 1e-3 * d0, f"{name}: CPU and CUDA positions differ by {err:.3g} m (card {rec['meta/card']}, warp {rec['meta/warp']})"
+
+
+def test_short_neighbor_list_warns(device):
+    """A Laplacian radius of 3.1 d needs ~140 neighbours per particle: a 64-slot list would send
+    nearly every particle to the grid, so the solver says so (and names the parameter)."""
+    with pytest.warns(UserWarning, match="neighbor_list_size"):
+        warpmps.Simulation("dam_break", device=device, d0=0.02, re_lap_ratio=3.1)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warpmps.Simulation("dam_break", device=device, d0=0.02, re_lap_ratio=3.1, neighbor_list_size=192)

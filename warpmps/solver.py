@@ -126,6 +126,16 @@ class Solver:
         skin = cfg.neighbor_skin * model.params.query_radius / model.params.re_ratio  # a fraction of d_max
         self.neighbors = (ops.neighbor_list(cap, cfg.neighbor_list_size, r_max + skin, 0.5 * skin, dev) if cfg.neighbor_list_size > 0
                           else ops.no_neighbor_list(dev))
+        if self.neighbors.use:
+            # a disordered packing holds about the sphere's volume in particles, 4/3 pi (R/d)^3: a
+            # list shorter than that sends most particles to the grid, paying for both
+            need = 4.0 / 3.0 * math.pi * (self.neighbors.radius / (model.params.query_radius / model.params.re_ratio)) ** 3
+            if need > 0.9 * cfg.neighbor_list_size:
+                import warnings
+
+                warnings.warn(f"neighbor_list_size = {cfg.neighbor_list_size} is short for the list radius "
+                              f"{self.neighbors.radius:.4g} m (about {need:.0f} neighbours per particle): most particles will "
+                              f"query the hash grid instead; allowed [0, 1024], use about {int(1.4 * need)} or 0", stacklevel=3)
         # Cell size: the largest radius any pass queries (the list's, with its skin), times
         # grid_cell_fraction, so a query visits 3 x 3 x 3 cells (or 5 x 5 x 5 at one half).
         self.cell_size = cfg.grid_cell_fraction * (self.neighbors.radius if self.neighbors.use else r_max)
