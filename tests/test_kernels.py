@@ -329,7 +329,7 @@ def test_neighbor_list_check(device):
         x = s.x.numpy().copy()  # (on the CPU numpy() is a view)
         x[5, 1] += shift
         moved = wp.array(x, dtype=wp.vec3, device=device)
-        ops.launch_check_neighbor_list(s.model, s.state.particle_count, s.x, moved, nbr)
+        ops.launch_check_neighbor_list(s.model, s.state.particle_count, moved, nbr)
         assert int(nbr.ok.numpy()[0]) == ok, f"shift {shift}"
 
 
@@ -348,7 +348,7 @@ def test_neighbor_list_on_moved_positions(device, moved):
     x = s.x.numpy().copy()
     x[: s.n] += (moved * 0.5 * LIST_SKIN * dirs).astype(np.float32)
     xm = wp.array(x, dtype=wp.vec3, device=device)
-    ops.launch_check_neighbor_list(s.model, s.state.particle_count, s.x, xm, nbr)
+    ops.launch_check_neighbor_list(s.model, s.state.particle_count, xm, nbr)
     assert int(nbr.ok.numpy()[0]) == (1 if moved < 1 else 0)
     grid = wp.HashGrid(16, 16, 16, device=device)
     grid.build(xm, cfg.re_ratio * float(cloud.d.max()))

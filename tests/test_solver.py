@@ -23,7 +23,7 @@ def test_hydrostatic_stage_list_is_minimal(device):
     sim = warpmps.Simulation("hydrostatic", device=device, **SMALL_HYDRO)
     # Exactly what still water needs: no rigid, friction, small-particle, emitter or outflow
     # stage, no p_hat pass (the default gradient does not use it).
-    assert sim.stages == ["clock", "grid", "neighbors", "viscosity", "predictor", "grid_predicted", "collision", "grid_star", "neighbors_check",
+    assert sim.stages == ["clock", "grid", "neighbors_moved", "neighbors", "viscosity", "predictor", "grid_predicted", "collision", "grid_star", "neighbors_check",
                           "number_density", "pressure", "pressure_gradient", "corrector", "guard", "probes", "commit"]
     std = warpmps.Simulation("hydrostatic", device=device, pressure_gradient="standard", nu=0.0, collision="off",
                              damping_time=0.0, neighbor_list_size=0, **SMALL_HYDRO)
@@ -169,12 +169,14 @@ def test_smaller_grid_cells_give_the_same_dynamics(device):
     assert d_roundoff < 1e-2 * 0.02
 
 
+@pytest.mark.filterwarnings("ignore:neighbor_list_size")  # the 8-slot list is short on purpose
 def test_neighbor_list_changes_speed_not_results(device):
     """The step's neighbour list (full, overflowing into the grid fallback, or off) sums the same
     pairs as the grid queries, in another order: the same run up to round-off (reasoning and
     bound as in the reordering test, against a run whose start positions carry one round-off)."""
-    sizes = (64, 8, 0, 0)
-    runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, neighbor_list_size=k) for k in sizes]
+    sizes = (64, 8, 0, 0, 64)
+    runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, neighbor_list_size=k) for k in sizes[:4]]
+    runs.append(warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, neighbor_rebuild="every_step"))
     c = runs[3]
     x = c.state.particle_x.numpy()
     n = c.particle_count
@@ -188,9 +190,14 @@ def test_neighbor_list_changes_speed_not_results(device):
     assert len({sim.steps for sim in runs}) == 1
     xs = [sim.positions()[np.argsort(sim.ids())] for sim in runs]
     d_roundoff = np.max(np.abs(xs[2] - xs[3]))
-    for k, xk in zip(sizes[:2], xs[:2]):
+    for k, xk in zip(("64, lazy", "8, lazy", None, None, "64, every step"), xs):
+        if k is None:
+            continue
         d = np.max(np.abs(xk - xs[2]))
         assert d <= 10.0 * d_roundoff, f"list of {k} vs none: {d:.3g} m; round-off perturbation: {d_roundoff:.3g} m"
+    # the lazy list was rebuilt only when a particle had moved half the skin; the other every step
+    lazy, every = runs[0].solver, runs[4].solver
+    assert every.neighbor_builds == runs[4].steps and 0 < lazy.neighbor_builds < runs[0].steps
     assert d_roundoff < 1e-2 * 0.02
 
 

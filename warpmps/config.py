@@ -105,6 +105,9 @@ class SolverConfig:
             (0, 1]: the list holds pairs within the largest influence radius plus the skin, and
             stays in use on x* while no particle has moved more than half the skin (else the
             passes query the grid on x* for that step).
+        neighbor_rebuild: "every_step" (the list is built on every step's x(t)) or "when_moved"
+            (it is kept until a particle has moved more than half the skin from where it was
+            built; scenes with emitters, which change slots after the commit, always rebuild).
     """
 
     eos: str = "linear"
@@ -142,6 +145,7 @@ class SolverConfig:
     grid_cell_fraction: float = 1.0
     neighbor_list_size: int = 64
     neighbor_skin: float = 0.1
+    neighbor_rebuild: str = "when_moved"
 
     def __post_init__(self):
         check_choice("eos", self.eos, ("linear", "tait"))
@@ -188,6 +192,7 @@ class SolverConfig:
         check_range("grid_cell_fraction", self.grid_cell_fraction, 0.25, 1.0)
         check_range("neighbor_list_size", self.neighbor_list_size, 0, 1024)
         check_range("neighbor_skin", self.neighbor_skin, 0.0, 1.0, lo_open=True)
+        check_choice("neighbor_rebuild", self.neighbor_rebuild, ("every_step", "when_moved"))
 
     def check_time_step(self, d0: float, sound_speed: float):
         """Reject a fixed dt above the stability bound 0.25 d0 / c."""

@@ -27,19 +27,23 @@ def no_neighbor_list(device):
     return _NO_LIST[key]
 
 
-def neighbor_list(capacity, max_neighbors, radius, half_skin, device, use=True):
+def neighbor_list(capacity, max_neighbors, radius, half_skin, device, use=True, lazy=False):
     """A NeighborList of max_neighbors slots per particle (index is [max_neighbors, capacity]),
     built within radius (m, the largest influence radius plus the skin), valid while no particle
-    has moved more than half_skin (m)."""
+    has moved more than half_skin (m) from its build position; lazy: rebuilt only then."""
     nl = neighbors.NeighborList()
     nl.use = 1 if use else 0
+    nl.lazy = 1 if lazy else 0
     nl.max_neighbors = int(max_neighbors)
     nl.radius = float(radius)
     nl.half_skin = float(half_skin)
     nl.count = wp.zeros(capacity, dtype=wp.int32, device=device)
     nl.index = wp.zeros((int(max_neighbors), capacity), dtype=wp.int32, device=device)
+    nl.x_ref = wp.zeros(capacity, dtype=wp.vec3, device=device)
     nl.ok = wp.ones(1, dtype=wp.int32, device=device)
+    nl.stale = wp.ones(1, dtype=wp.int32, device=device)
     nl.fallbacks = wp.zeros(1, dtype=wp.int32, device=device)
+    nl.builds = wp.zeros(1, dtype=wp.int32, device=device)
     return nl
 
 
@@ -48,11 +52,13 @@ def _nbr(model, nbr):
 
 
 def launch_build_neighbor_list(model, grid, count, x, nbr):
+    """Build the list on x (if due), then mark it fresh."""
     _launch(neighbors.build_neighbor_list, model.capacity, [grid.id, count, model.particle_kind, model.particle_body, x], [nbr], model.device)
+    _launch(neighbors.neighbor_list_built, 1, [], [nbr], model.device)
 
 
-def launch_check_neighbor_list(model, count, x_ref, x, nbr):
-    _launch(neighbors.check_neighbor_list, model.capacity, [count, x_ref, x], [nbr], model.device)
+def launch_check_neighbor_list(model, count, x, nbr, invalidate=True):
+    _launch(neighbors.check_neighbor_list, model.capacity, [count, int(invalidate), model.particle_kind, x], [nbr], model.device)
 
 
 def launch_number_density(model, grid, count, x, n_out, nbr=None):

@@ -4,7 +4,8 @@ One step, in the order of the method (BRIEF sections 2-3):
 
     clock            dt from the CFL, sound-speed and viscous limits, on the device
     grid             hash grid on x(t)                           (with viscosity or the neighbour list)
-    neighbors        the step's neighbour list on x(t), radius plus skin (unless neighbor_list_size = 0)
+    neighbors_moved  with lazy rebuilds: the list is due if a particle moved more than half the skin since it was built
+    neighbors        the step's neighbour list on x(t), radius plus skin (unless neighbor_list_size = 0); lazy: only when due
     viscosity        nu <lap u> (eq. 3-4)                        (only if nu > 0)
     predictor        u* = u + dt (nu lap u + g),  x* = x + dt u*
     grid_predicted   hash grid on the predicted positions            (only with collisions)
@@ -124,8 +125,11 @@ class Solver:
         # the step's neighbour list (built on x(t), used by the passes on x(t) and x*)
         r_max = max(model.params.query_radius, model.params.lap_query_radius)
         skin = cfg.neighbor_skin * model.params.query_radius / model.params.re_ratio  # a fraction of d_max
-        self.neighbors = (ops.neighbor_list(cap, cfg.neighbor_list_size, r_max + skin, 0.5 * skin, dev) if cfg.neighbor_list_size > 0
-                          else ops.no_neighbor_list(dev))
+        # lazy rebuilds need the slots, kinds and count to stay as they were built: scenes whose
+        # emitters add, convert or remove particles after the commit rebuild every step
+        self.lazy_neighbors = cfg.neighbor_rebuild == "when_moved" and not post_stages
+        self.neighbors = (ops.neighbor_list(cap, cfg.neighbor_list_size, r_max + skin, 0.5 * skin, dev, lazy=self.lazy_neighbors)
+                          if cfg.neighbor_list_size > 0 else ops.no_neighbor_list(dev))
         if self.neighbors.use:
             # a disordered packing holds about the sphere's volume in particles, 4/3 pi (R/d)^3: a
             # list shorter than that sends most particles to the grid, paying for both
@@ -170,6 +174,8 @@ class Solver:
         nbr = self.neighbors
         if cfg.nu > 0.0 or nbr.use:
             st.append(Stage("grid", lambda: self.grid.build(s.particle_x, self.cell_size)))
+        if nbr.use and self.lazy_neighbors:
+            st.append(Stage("neighbors_moved", lambda: ops.launch_check_neighbor_list(m, c, s.particle_x, nbr, invalidate=False), [neighbors]))
         if nbr.use:
             st.append(Stage("neighbors", lambda: ops.launch_build_neighbor_list(m, self.grid, c, s.particle_x, nbr), [neighbors]))
         if cfg.nu > 0.0:
@@ -184,7 +190,7 @@ class Solver:
             st.append(Stage("predictor", lambda: ops.launch_predictor(m, c, s.dt, s.time, s.particle_x, s.particle_v, self.a_visc, self.x_star, self.v_star), [integration]))
         st.append(Stage("grid_star", lambda: self.grid.build(self.x_star, self.cell_size)))
         if nbr.use:
-            st.append(Stage("neighbors_check", lambda: ops.launch_check_neighbor_list(m, c, s.particle_x, self.x_star, nbr), [neighbors]))
+            st.append(Stage("neighbors_check", lambda: ops.launch_check_neighbor_list(m, c, self.x_star, nbr), [neighbors]))
         st.append(Stage("number_density", lambda: ops.launch_number_density(m, self.grid, c, self.x_star, self.n_new, nbr), [number_density]))
         st.append(Stage("pressure", lambda: ops.launch_pressure(m, c, self.n_new, self.p_new), [pressure]))
         if m.body_count and "fluid" in m.kinds_present:
@@ -269,6 +275,11 @@ class Solver:
                                    s.body_q, s.body_v, s.body_w, s.body_L)
         ops.launch_commit(m, s.particle_count, self.guard_key, self.x_new, self.v_new, self.n_new, self.p_new, s.particle_x, s.particle_v, s.particle_n, s.particle_p)
         ops.launch_advance_clock(m, self.guard_key, s.dt, self.time_end, self.x_new, self.v_new, s.time, s.step, self.trip_xv, self.trip_dt)
+
+    @property
+    def neighbor_builds(self):
+        """Neighbour-list builds so far (one small read from the device)."""
+        return int(self.neighbors.builds.numpy()[0]) if self.neighbors.use else 0
 
     @property
     def neighbor_fallbacks(self):
@@ -427,3 +438,5 @@ class Solver:
             s.counters.assign(wp.array(c, dtype=wp.int32, device=m.device))
         self._steps_since_reorder = 0
         self.reorders += 1
+        if self.neighbors.use:
+            self.neighbors.stale.fill_(1)  # the slots moved: the list must be rebuilt

@@ -7,7 +7,7 @@ brute force. :class:`NeighborList` is the list the solver's passes share within 
 
 import warp as wp
 
-from .common import DUMMY, sees
+from .common import DUMMY, REMOVED, sees
 
 
 @wp.kernel
@@ -55,13 +55,17 @@ class NeighborList:
     """
 
     use: int
+    lazy: int  # 1: rebuild only when a particle has moved more than half the skin since the last build
     max_neighbors: int
     radius: float  # list radius: the largest influence radius plus the skin (m)
-    half_skin: float  # the largest displacement from x(t) the list stays valid for (m)
+    half_skin: float  # the largest displacement from the build positions the list stays valid for (m)
     count: wp.array(dtype=wp.int32)
     index: wp.array2d(dtype=wp.int32)
-    ok: wp.array(dtype=wp.int32)
-    fallbacks: wp.array(dtype=wp.int32)  # steps whose passes on x* had to take the grid (counted at the next build)
+    x_ref: wp.array(dtype=wp.vec3)  # positions at the last build (m)
+    ok: wp.array(dtype=wp.int32)  # 1: the list holds for the passes on x* of this step
+    stale: wp.array(dtype=wp.int32)  # 1: the next build must run
+    fallbacks: wp.array(dtype=wp.int32)  # steps whose passes on x* had to take the grid
+    builds: wp.array(dtype=wp.int32)  # builds so far
 
 
 @wp.func
@@ -81,21 +85,20 @@ def build_neighbor_list(
     particle_x: wp.array(dtype=wp.vec3),
     nbr: NeighborList,
 ):
-    """nbr.index[:, i] = { j != i active : sees(i, j), |x_j - x_i| < nbr.radius }; nbr.ok = 1
-    (after counting the previous step in nbr.fallbacks if its list had been given up)."""
+    """nbr.index[:, i] = { j != i active : sees(i, j), |x_j - x_i| < nbr.radius }, x_ref = x;
+    with nbr.lazy set, only when the list is stale (:func:`neighbor_list_built` then marks it fresh)."""
     i = wp.tid()
-    if i == 0:
-        if nbr.ok[0] == 0:
-            nbr.fallbacks[0] = nbr.fallbacks[0] + 1
-        nbr.ok[0] = 1
+    if nbr.lazy != 0 and nbr.stale[0] == 0:
+        return
     if i >= count[0]:
         return
+    xi = particle_x[i]
+    nbr.x_ref[i] = xi
     ki = particle_kind[i]
     if ki == DUMMY:  # dummies have no sums of their own
         nbr.count[i] = 0
         return
     bi = particle_body[i]
-    xi = particle_x[i]
     rl = nbr.radius
     k = int(0)
     for j in wp.hash_grid_query(grid, xi, rl):
@@ -111,17 +114,33 @@ def build_neighbor_list(
 
 
 @wp.kernel
+def neighbor_list_built(nbr: NeighborList):
+    """One thread, after the build: count the previous step if its passes on x* fell back to the
+    grid, count a build if one ran, and mark the list fresh and valid."""
+    if nbr.ok[0] == 0:
+        nbr.fallbacks[0] = nbr.fallbacks[0] + 1
+    if nbr.lazy == 0 or nbr.stale[0] != 0:
+        nbr.builds[0] = nbr.builds[0] + 1
+    nbr.stale[0] = 0
+    nbr.ok[0] = 1
+
+
+@wp.kernel
 def check_neighbor_list(
     count: wp.array(dtype=wp.int32),
-    particle_x_ref: wp.array(dtype=wp.vec3),
+    invalidate: int,
+    particle_kind: wp.array(dtype=wp.int32),
     particle_x: wp.array(dtype=wp.vec3),
     nbr: NeighborList,
 ):
-    """nbr.ok = 0 if any particle is further than half the skin from where the list was built
-    (a non-finite position counts as too far)."""
+    """nbr.stale = 1 (and, with invalidate, nbr.ok = 0: the passes on these positions take the
+    grid) if any particle is further than half the skin from where the list was built. A
+    non-finite position counts as too far; removed particles, which no pass sums, are not checked."""
     i = wp.tid()
-    if i >= count[0]:
+    if i >= count[0] or particle_kind[i] == REMOVED:
         return
-    dx = particle_x[i] - particle_x_ref[i]
+    dx = particle_x[i] - nbr.x_ref[i]
     if not (wp.dot(dx, dx) <= nbr.half_skin * nbr.half_skin):
-        nbr.ok[0] = 0
+        nbr.stale[0] = 1
+        if invalidate != 0:
+            nbr.ok[0] = 0
