@@ -8,7 +8,8 @@
 #                 the dam-break block ($SIZES) and the bridge case, with stage breakdowns, in one file
 #   PHASE=one     what one call can hold, most important first: throughput at 1M and the bridge
 #                 10 s run (this checkout), the CUDA tests of the solver and physics, then the
-#                 baseline ($BASELINE) and no-list throughput, and the bridge's stage breakdown
+#                 baseline ($BASELINE), every-step-list and no-list throughput, and the bridge's
+#                 stage breakdown
 #   PHASE=hydro   the hydrostatic case over resolutions ($HYDRO_D0) and sound Courant numbers ($HYDRO_CS):
 #                 how much its probes depend on the round-off path
 # Run from the project root with warp importable.
@@ -56,6 +57,7 @@ one)
   timeout ${T_TESTS:-200} python3 -m pytest -q -ra -x -k cuda tests/test_solver.py tests/test_physics.py > "$OUT/pytest_cuda.log" 2>&1
   tail -4 "$OUT/pytest_cuda.log"
   [ -n "${BASELINE:-}" ] && PYTHONPATH=$BASELINE:${PYTHONPATH:-} tp 100 --label baseline --particles 1000000
+  tp 60 --label new_every_step --set neighbor_rebuild=every_step --particles 1000000
   tp 60 --label new_nolist --set neighbor_list_size=0 --particles 1000000
   tp 60 --label new --case bridge --steps 200
   grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
