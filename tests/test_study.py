@@ -1,5 +1,6 @@
 """Error vs runtime study (issue 7, part 1): the hydrostatic error falls with resolution, the
-dam-break error converges (but rises against the experiment: a strict xfail records that), the
+dam-break error converges at coarse resolutions (where it rises against the experiment: a strict
+xfail records that) and falls from the CI resolution (a/d0 = 20) to a/d0 = 30, the
 CSV and PNG are written with the right columns, and ``warpmps study error-vs-runtime`` works.
 
 Sizes are chosen for the CPU suite (2 cores, shared; 2026-12-15): the two hydrostatic runs take
@@ -39,9 +40,9 @@ _RUNS = {}  # (case, device) -> (rows, out): each study runs once per device, sh
 
 
 def _study(case, d0s, device, tmp_path_factory, **kw):
-    key = (case, device)
+    key = (case, device, tuple(d0s))
     if key not in _RUNS:
-        out = tmp_path_factory.mktemp(f"{case}_{device.replace(':', '_')}")
+        out = tmp_path_factory.mktemp(f"{case}_{device.replace(':', '_')}_{len(d0s)}")
         _RUNS[key] = (study.error_vs_runtime(case, d0s, device=device, out=str(out), **kw), out)
     return _RUNS[key]
 
@@ -91,10 +92,27 @@ def test_dam_break_front_error_converges(dam_study):
 @pytest.mark.xfail(strict=True, reason="measured: the RMS error against Martin & Moyce RISES with resolution, 0.024 (a/d0 = 4), "
                    "0.049 (5), 0.063 (6), 0.079 (8), 0.085 (9), 0.088 (10), 0.097 (20, the CI case): the simulated front leads the "
                    "experiment (released at once, not by lifting a gate) and coarse runs are slowed by numerical dissipation, "
-                   "which hides that lead. No cheap pair of resolutions has a falling error (docs/validation.md).")
+                   "which hides that lead. It peaks near a/d0 = 20 and falls beyond (0.089 at 30, 0.081 at 40: the test "
+                   "below); no pair of resolutions below 20 has a falling error (docs/validation.md).")
 def test_dam_break_error_falls_with_resolution(dam_study):
     rows, _ = dam_study
     assert rows[-1]["error"] < rows[0]["error"], rows
+
+
+DAM_D0_FINE = [0.1 / 20, 0.1 / 30]  # a/d0 = 20 (the CI resolution) and 30
+
+
+def test_dam_break_error_falls_beyond_the_ci_resolution(device, tmp_path_factory):
+    """From the CI resolution on, the error against Martin & Moyce falls with resolution.
+
+    Measured on the CPU (2026-12-15): 0.097 at a/d0 = 20, 0.089 at 30, 0.081 at 40 (below 20 it
+    rises, see the strict xfail above: the error peaks near a/d0 = 20). The two runs take about
+    2 and 4-8 minutes on one CPU core."""
+    rows, _ = _study("dam_break", DAM_D0_FINE, device, tmp_path_factory)
+    coarse, fine = rows
+    assert coarse["status"] == fine["status"] == "ok" and fine["particles"] > 2 * coarse["particles"]
+    assert fine["error"] < coarse["error"], rows
+    assert fine["error"] <= 0.10  # and within the issue's 10 % bound
 
 
 def test_csv_and_png_written(hydro_study, dam_study):
