@@ -119,6 +119,16 @@ def test_guard_domain(device):
     assert info.value.cause == "particle left the domain"
 
 
+def perturb_by_roundoff(sim):
+    """Multiply every active particle's coordinates by 1 +- 6e-8 (half a float32 ulp, seeded
+    signs): the reference for how much round-off alone grows into over a run."""
+    x = sim.state.particle_x.numpy()
+    n = sim.particle_count
+    sign = np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3))
+    x[:n] = (x[:n] * (1.0 + 6e-8 * sign)).astype(np.float32)
+    sim.state.particle_x.assign(x)
+
+
 def test_reorder_preserves_particles_and_dynamics(device):
     a, b, c = (warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0) for _ in range(3))
     for sim in (a, b, c):
@@ -130,11 +140,7 @@ def test_reorder_preserves_particles_and_dynamics(device):
     assert not np.array_equal(b.ids(), np.arange(b.particle_count))
     # c: the same run with every coordinate perturbed by one float32 round-off (6e-8 relative,
     # half an ulp) at the moment b is reordered
-    x = c.state.particle_x.numpy()
-    n = c.particle_count
-    sign = np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3))
-    x[:n] = (x[:n] * (1.0 + 6e-8 * sign)).astype(np.float32)
-    c.state.particle_x.assign(x)
+    perturb_by_roundoff(c)
     for sim in (a, b, c):
         sim.run(0.02)
     xa, xb, xc = (sim.positions()[np.argsort(sim.ids())] for sim in (a, b, c))
@@ -154,10 +160,7 @@ def test_smaller_grid_cells_give_the_same_dynamics(device):
     a run whose start positions carry one float32 round-off)."""
     runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, grid_cell_fraction=f) for f in (1.0, 0.5, 1.0)]
     c = runs[2]
-    x = c.state.particle_x.numpy()
-    n = c.particle_count
-    x[:n] = (x[:n] * (1.0 + 6e-8 * np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3)))).astype(np.float32)
-    c.state.particle_x.assign(x)
+    perturb_by_roundoff(c)
     for sim in runs:
         sim.run(0.02)
     a, b, c = runs
@@ -178,10 +181,7 @@ def test_neighbor_list_changes_speed_not_results(device):
     runs = [warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, neighbor_list_size=k) for k in sizes[:4]]
     runs.append(warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0, neighbor_rebuild="every_step"))
     c = runs[3]
-    x = c.state.particle_x.numpy()
-    n = c.particle_count
-    x[:n] = (x[:n] * (1.0 + 6e-8 * np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3)))).astype(np.float32)
-    c.state.particle_x.assign(x)
+    perturb_by_roundoff(c)
     for sim in runs:
         sim.run(0.02)
     assert {"neighbors", "neighbors_check"} <= set(runs[0].solver.stages) and runs[0].solver.neighbors.use == 1
