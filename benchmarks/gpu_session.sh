@@ -10,6 +10,8 @@
 #                 10 s run (this checkout), the CUDA tests of the solver and physics, then the
 #                 baseline ($BASELINE), every-step-list and no-list throughput, and the bridge's
 #                 stage breakdown
+#   PHASE=two     the second call after PHASE=one: the agreement recording, throughput at 0.25M, 4M
+#                 and 16M, and the CUDA tests of the other test files
 #   PHASE=hydro   the hydrostatic case over resolutions ($HYDRO_D0) and sound Courant numbers ($HYDRO_CS):
 #                 how much its probes depend on the round-off path
 # Run from the project root with warp importable.
@@ -61,6 +63,14 @@ one)
   tp 60 --label new_nolist --set neighbor_list_size=0 --particles 1000000
   tp 60 --label new --case bridge --steps 200
   grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
+  ;;
+two)
+  timeout ${T_AGREE:-120} python3 benchmarks/agreement.py --device cuda --out "$OUT/agreement_cuda.npz" > "$OUT/agree.log" 2>&1
+  tail -2 "$OUT/agree.log"
+  timeout ${T_BENCH:-240} python3 benchmarks/throughput.py --device cuda --label new --particles ${SIZES:-250000 4000000 16000000} --steps 100 --stages --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
+  grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
+  timeout ${T_TESTS:-200} python3 -m pytest -q -ra -k cuda --ignore=tests/test_solver.py --ignore=tests/test_physics.py tests > "$OUT/pytest_cuda_rest.log" 2>&1
+  tail -4 "$OUT/pytest_cuda_rest.log"
   ;;
 hydro)
   for d0 in ${HYDRO_D0:-0.025 0.02 0.0167 0.0125}; do for cs in ${HYDRO_CS:-0.19 0.2 0.21}; do
