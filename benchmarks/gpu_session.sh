@@ -7,7 +7,7 @@
 #   PHASE=compare throughput of this checkout against an older package in $BASELINE (PYTHONPATH), on
 #                 the dam-break block ($SIZES) and the bridge case, with stage breakdowns, in one file
 #   PHASE=one     what one call can hold, most important first: throughput at 1M and the bridge
-#                 10 s run (this checkout), the CUDA tests of the solver and physics, then the
+#                 10 s run (this checkout), the agreement recording, the CUDA tests of the solver and physics, then the
 #                 baseline ($BASELINE), every-step-list and no-list throughput, and the bridge's
 #                 stage breakdown
 #   PHASE=two     the second call after PHASE=one: the agreement recording, throughput at 0.25M, 4M
@@ -56,6 +56,8 @@ one)
   tp 120 --label new --particles 1000000
   timeout ${T_BRIDGE:-130} python3 benchmarks/bridge_run.py --device cuda --duration 10 --max-wall ${MAX_WALL:-100} --print-every 40 --out "$OUT/bridge" > "$OUT/bridge.log" 2>&1
   tail -3 "$OUT/bridge.log" | cut -c1-400
+  timeout ${T_AGREE:-60} python3 benchmarks/agreement.py --device cuda --out "$OUT/agreement_cuda.npz" > "$OUT/agree.log" 2>&1
+  tail -1 "$OUT/agree.log"
   timeout ${T_TESTS:-200} python3 -m pytest -q -ra -x -k cuda tests/test_solver.py tests/test_physics.py > "$OUT/pytest_cuda.log" 2>&1
   tail -4 "$OUT/pytest_cuda.log"
   [ -n "${BASELINE:-}" ] && PYTHONPATH=$BASELINE:${PYTHONPATH:-} tp 100 --label baseline --particles 1000000

@@ -59,3 +59,19 @@ def assert_close(got, want, scale, rtol, what, kind=None):
 def assert_untouched(arr, n, what):
     a = arr.numpy()[n:]
     assert np.all(a == SENTINEL), f"{what}: kernel wrote inactive slots"
+
+
+_DAM_BREAK_CI = {}
+
+
+def dam_break_ci(device):
+    """The ``dam_break`` case at its defaults (the CI resolution, a/d0 = 20), run once per device and
+    shared by tests/test_physics.py::test_dam_break_front and the resolution study in
+    tests/test_study.py (about two minutes on one CPU core): returns the finished Simulation."""
+    if device not in _DAM_BREAK_CI:
+        import warpmps
+
+        sim = warpmps.Simulation("dam_break", device=device)
+        sim.run()
+        _DAM_BREAK_CI[device] = sim
+    return _DAM_BREAK_CI[device]

@@ -1,10 +1,16 @@
 """Physics against known answers, at the CI resolution (tolerances and their reasons inline)."""
 
+import pathlib
+import sys
+
 import numpy as np
 import pytest
 
 import warpmps
 from warpmps.validation import dam_break_front_error, hydrostatic_error
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from helpers import dam_break_ci  # noqa: E402
 
 
 def run_hydrostatic(device):
@@ -61,8 +67,7 @@ def test_hydrostatic_pressure(device):
 
 
 def test_dam_break_front(device):
-    sim = warpmps.Simulation("dam_break", device=device)
-    sim.run()
+    sim = dam_break_ci(device)  # run once, shared with tests/test_study.py
     T, zs, ze, rel, rms = dam_break_front_error(sim.series_array("time"), sim.series_array("front_position"), sim.attrs["column_width"])
     # the issue's bound: RMS relative error <= 10 % over 0.8 <= T <= 3.3 at the CI resolution (a/d0 = 20)
     assert rms <= 0.10, f"RMS {rms:.3f}; Z_sim {zs} vs Z_exp {ze}"

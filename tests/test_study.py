@@ -4,14 +4,16 @@ xfail records that) and falls from the CI resolution (a/d0 = 20) to a/d0 = 30, t
 CSV and PNG are written with the right columns, and ``warpmps study error-vs-runtime`` works.
 
 Sizes are chosen for the CPU suite (2 cores, shared; 2026-12-15): the two hydrostatic runs take
-about 20-35 s, the three dam-break runs 35-45 s, everything else a few seconds (about 65-90 s in
-all). The measured tables are in docs/validation.md.
+about 20-35 s, the three coarse dam-break runs 35-45 s, the a/d0 = 30 run 4-8 minutes (its a/d0 = 20
+partner is shared with tests/test_physics.py), everything else a few seconds. The measured tables are in docs/validation.md.
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import pathlib
+import sys
 
 import numpy as np
 import pytest
@@ -20,6 +22,9 @@ import warpmps
 from warpmps import study
 from warpmps.cli import main as cli_main
 from warpmps.config import ConfigError
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from helpers import dam_break_ci  # noqa: E402
 
 # hydrostatic, cheap form: a 0.2 x 0.2 x 0.2 m tank, velocity damping for the whole run (tau = 20 ms,
 # so the start lattice stays ordered and the water is at rest within 0.4 s), probes averaged over
@@ -99,19 +104,22 @@ def test_dam_break_error_falls_with_resolution(dam_study):
     assert rows[-1]["error"] < rows[0]["error"], rows
 
 
-DAM_D0_FINE = [0.1 / 20, 0.1 / 30]  # a/d0 = 20 (the CI resolution) and 30
+DAM_D0_FINE = 0.1 / 30  # against the CI resolution (a/d0 = 20, the run of test_dam_break_front)
 
 
 def test_dam_break_error_falls_beyond_the_ci_resolution(device, tmp_path_factory):
     """From the CI resolution on, the error against Martin & Moyce falls with resolution.
 
     Measured on the CPU (2026-12-15): 0.097 at a/d0 = 20, 0.089 at 30, 0.081 at 40 (below 20 it
-    rises, see the strict xfail above: the error peaks near a/d0 = 20). The two runs take about
-    2 and 4-8 minutes on one CPU core."""
-    rows, _ = _study("dam_break", DAM_D0_FINE, device, tmp_path_factory)
-    coarse, fine = rows
-    assert coarse["status"] == fine["status"] == "ok" and fine["particles"] > 2 * coarse["particles"]
-    assert fine["error"] < coarse["error"], rows
+    rises, see the strict xfail above: the error peaks near a/d0 = 20). The a/d0 = 20 run is the
+    one tests/test_physics.py::test_dam_break_front made (shared, same case and defaults), scored
+    by the study's own metric; the a/d0 = 30 run takes 4-8 minutes on one CPU core."""
+    ci = dam_break_ci(device)
+    assert ci.model.d0 == pytest.approx(0.1 / 20) and ci.attrs["column_width"] == pytest.approx(0.1)
+    coarse = study.METRICS["dam_break"][1](ci)
+    (fine,), _ = _study("dam_break", [DAM_D0_FINE], device, tmp_path_factory)
+    assert fine["status"] == "ok" and fine["particles"] > 2 * ci.particle_count
+    assert fine["error"] < coarse["error"], (coarse, fine)
     assert fine["error"] <= 0.10  # and within the issue's 10 % bound
 
 
