@@ -1,12 +1,18 @@
 """Shared pytest setup: Warp initialised once, and a ``device`` fixture over CPU and CUDA (when present)."""
 
+import pathlib
+import sys
+
 import pytest
 import warp as wp
 
 wp.config.quiet = True
 wp.init()
 
-_DEVICES = [pytest.param("cpu", id="cpu")]
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from helpers import CPU_KERNELS, NO_CPU_REASON  # noqa: E402
+
+_DEVICES = [pytest.param("cpu", id="cpu", marks=pytest.mark.skipif(not CPU_KERNELS, reason=NO_CPU_REASON))]
 if wp.is_cuda_available():
     _DEVICES.append(pytest.param("cuda:0", id="cuda"))
 

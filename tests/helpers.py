@@ -5,6 +5,25 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+@wp.kernel
+def _probe_kernel(a: wp.array(dtype=float)):
+    a[wp.tid()] = 1.0
+
+
+def cpu_kernels_build():
+    """Whether this Warp install can compile kernels for the CPU (some GPU machines' installs
+    lack the CPU compiler): tests that need the CPU skip, with this reason, where it cannot."""
+    try:
+        a = wp.zeros(1, dtype=float, device="cpu")
+        wp.launch(_probe_kernel, dim=1, inputs=[a], device="cpu")
+        return bool(a.numpy()[0] == 1.0)
+    except Exception:
+        return False
+
+
+CPU_KERNELS = cpu_kernels_build()
+NO_CPU_REASON = "this Warp install cannot compile CPU kernels"
+
 SENTINEL = 12345.0
 """Pre-filled into outputs: inactive slots must keep it."""
 

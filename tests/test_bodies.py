@@ -5,6 +5,8 @@ Archimedes (floating_log) is in test_physics.py."""
 from __future__ import annotations
 
 import math
+import pathlib
+import sys
 
 import h5py
 import numpy as np
@@ -12,6 +14,9 @@ import pytest
 import warp as wp
 
 import warpmps
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from helpers import CPU_KERNELS, NO_CPU_REASON  # noqa: E402
 from warpmps.bodies import LogParams, box_shape, line_shape, log_shape, quat_from_axis_angle, quat_to_matrix
 from warpmps.builder import SceneBuilder
 from warpmps.config import SolverConfig
@@ -318,6 +323,7 @@ def test_rigid_particle_without_body_is_rejected():
 
 
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs CUDA")
+@pytest.mark.skipif(not CPU_KERNELS, reason=NO_CPU_REASON)
 def test_cpu_cuda_agreement_bodies():
     """The same body runs on CPU and on CUDA (graph replay) agree within float tolerance: a box
     sliding down a 30 degree wall for 0.2 s, centres within 1e-3 m (1 % of d0: atomic sums add in a

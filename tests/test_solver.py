@@ -13,6 +13,7 @@ import warp as wp
 import warpmps
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from helpers import CPU_KERNELS, NO_CPU_REASON  # noqa: E402
 from warpmps.config import SOUND_COURANT_BOUND
 
 
@@ -154,6 +155,34 @@ def test_reorder_preserves_particles_and_dynamics(device):
     assert d_roundoff < 1e-2 * 0.02  # and round-off itself stays far below a particle size
 
 
+def test_simulations_stepped_in_turn_do_not_disturb_each_other(device):
+    """Two simulations alive in one process, stepped in turn, each give what it gives alone.
+
+    Warp (1.19) replays a captured hash-grid build's descriptor copy from one host variable that
+    every grid shares; without the solver's guard (an eager build of its own grid before its
+    graphs replay) a dam break stepped in turn with a hydrostatic tank queried the tank's grid
+    on CUDA (measured on an H100, 2026-12-15: number densities of 0 inside the water, millimetre
+    errors within ten steps). The runs are deterministic (bit-identical repeats on the CPU and on
+    the H100), so 1e-6 m only allows for nothing but a different launch order."""
+    def dam():
+        return warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0)
+
+    alone = dam()
+    alone.run(0.01)
+    for _ in range(12):
+        alone.step(1)
+    a, other = dam(), warpmps.Simulation("hydrostatic", device=device, **SMALL_HYDRO)
+    a.run(0.01)
+    other.run(0.01)
+    for _ in range(12):
+        a.step(1)
+        other.step(1)
+    xa = a.positions()[np.argsort(a.ids())]
+    x_alone = alone.positions()[np.argsort(alone.ids())]
+    assert a.steps == alone.steps
+    assert np.max(np.abs(xa - x_alone)) <= 1e-6
+
+
 def test_smaller_grid_cells_give_the_same_dynamics(device):
     """grid_cell_fraction = 0.5 (5 x 5 x 5 cells per query) finds the same neighbours in another
     order: the same run up to round-off (same reasoning and bound as the reordering test, against
@@ -215,6 +244,7 @@ def test_neighbor_list_falls_back_when_particles_move_past_the_skin(device):
 
 
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs a CUDA device")
+@pytest.mark.skipif(not CPU_KERNELS, reason=NO_CPU_REASON)
 def test_cpu_and_cuda_agree_and_graph_is_captured():
     runs = {}
     for dev in ("cpu", "cuda:0"):
@@ -235,6 +265,7 @@ _RECORDED = pathlib.Path(__file__).resolve().parent / "data" / "agreement_cuda.n
 
 
 @pytest.mark.skipif(not _RECORDED.exists(), reason="no recorded CUDA run (benchmarks/agreement.py on a GPU machine)")
+@pytest.mark.skipif(not CPU_KERNELS, reason=NO_CPU_REASON)
 @pytest.mark.parametrize("name", ["dam_break", "log_drop", "bridge_small"])
 def test_cpu_matches_recorded_cuda_run(name):
     """A CPU run against the same run recorded on CUDA (tests/agreement_cases.py), where the GPU

@@ -327,6 +327,14 @@ class Solver:
             for _ in range(n):
                 self.step()
             return
+        # Warp (1.19) writes a hash grid's device descriptor from one host variable shared by every
+        # grid of the process, and a captured build replays that copy from what the variable holds
+        # at replay: the descriptor of whichever grid was updated last on the host. After another
+        # solver's (or anyone's) grid was built, this solver's graphs would query that grid. One
+        # eager build of this solver's own grid puts its descriptor back (measured on an H100: a
+        # dam break stepped alternately with a reordered twin went wrong without it).
+        if n > 0:
+            self.grid.build(self.state.particle_x, self.cell_size)
         for k in (64, 8, 1):
             while n >= k:
                 wp.capture_launch(self._graph(k))
