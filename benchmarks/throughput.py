@@ -60,6 +60,9 @@ def main():
     ap.add_argument("--case", default="dam_break_3d", choices=["dam_break_3d", "bridge", "bridge_small"])
     ap.add_argument("--label", default="")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a solver or scene parameter for every run")
+    ap.add_argument("--flow", type=float, default=None, metavar="SECONDS",
+                    help="instead of --steps from rest, time SECONDS of simulated flow after the warm-up "
+                         "(the dam-break block collapsing: neighbour-list rebuilds and grid fallbacks as in a real run)")
     ap.add_argument("--cell-fraction", type=float, nargs="+", default=[1.0],
                     help="hash-grid cell size / query radius; several values compare them in one run")
     args = ap.parse_args()
@@ -84,16 +87,22 @@ def main():
         sim.solver.time_end.fill_(1e9)
         sim.solver.simulate(64 + 8 + 1 if dev.is_cuda else 2)  # compile, capture the graphs
         wp.synchronize_device(dev)
+        builds0, fallbacks0 = sim.solver.neighbor_builds, sim.solver.neighbor_fallbacks
+        step0 = int(sim.state.step.numpy()[0])
         t0 = time.perf_counter()
-        sim.solver.simulate(args.steps)
+        if args.flow:
+            sim.solver.advance_to(float(sim.state.time.numpy()[0]) + args.flow)
+        else:
+            sim.solver.simulate(args.steps)
         wp.synchronize_device(dev)
         el = time.perf_counter() - t0
         sim.solver.check_guard()
+        steps = int(sim.state.step.numpy()[0]) - step0
         total = sim.particle_count
         row = {"label": args.label, "case": args.case, "device": str(dev), "card": dev.name if dev.is_cuda else "cpu", "warp": wp.config.version, "particles": total,
-               "fluid": sim.model.kind_count("fluid"), "steps": args.steps, "seconds": el,
-               "particle_steps_per_s": total * args.steps / el, "ms_per_step": 1e3 * el / args.steps, "cell_fraction": frac, "set": args.set,
-               "neighbor_fallback_steps": getattr(sim.solver, "neighbor_fallbacks", None)}
+               "fluid": sim.model.kind_count("fluid"), "steps": steps, "flow_s": args.flow, "seconds": el,
+               "particle_steps_per_s": total * steps / el, "ms_per_step": 1e3 * el / steps, "cell_fraction": frac, "set": args.set,
+               "neighbor_builds": sim.solver.neighbor_builds - builds0, "neighbor_fallback_steps": sim.solver.neighbor_fallbacks - fallbacks0}
         if args.stages:
             row["stage_ms"] = stage_times(sim, max(5, args.steps // 10))
         if dev.is_cuda:
