@@ -21,14 +21,7 @@ import numpy as np
 import warpmps
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
-
-
-def perturb(sim):
-    x = sim.state.particle_x.numpy().copy()
-    n = sim.particle_count
-    sign = np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3))
-    x[:n] = (x[:n] * (1.0 + 6e-8 * sign)).astype(np.float32)
-    sim.state.particle_x.assign(x)
+from helpers import perturb_by_roundoff  # noqa: E402
 
 
 def dam_break(device, sets):
@@ -37,7 +30,7 @@ def dam_break(device, sets):
         s.run(0.02)
     a, a2, b, c = sims
     b.solver.reorder()
-    perturb(c)
+    perturb_by_roundoff(c)
     for s in sims:
         s.run(0.02)
     xs = [s.positions()[np.argsort(s.ids())] for s in sims]

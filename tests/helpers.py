@@ -1,9 +1,11 @@
-"""Helpers shared by the kernel tests (tests/test_kernels.py, tests/test_rigid_kernels.py)."""
+"""Helpers shared by the tests (and benchmarks/divergence.py): kernel-test utilities, CPU kernel
+availability, the round-off perturbation, the shared CI dam-break run."""
 
 from __future__ import annotations
 
 import numpy as np
 import warp as wp
+
 
 @wp.kernel
 def _probe_kernel(a: wp.array(dtype=float)):
@@ -78,6 +80,17 @@ def assert_close(got, want, scale, rtol, what, kind=None):
 def assert_untouched(arr, n, what):
     a = arr.numpy()[n:]
     assert np.all(a == SENTINEL), f"{what}: kernel wrote inactive slots"
+
+
+def perturb_by_roundoff(sim):
+    """Multiply every active particle's coordinates by 1 +- 6e-8 (half a float32 ulp, seeded
+    signs): the reference for how much round-off alone grows into over a run (the copy matters:
+    on the CPU numpy() is a view)."""
+    x = sim.state.particle_x.numpy().copy()
+    n = sim.particle_count
+    sign = np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3))
+    x[:n] = (x[:n] * (1.0 + 6e-8 * sign)).astype(np.float32)
+    sim.state.particle_x.assign(x)
 
 
 _DAM_BREAK_CI = {}

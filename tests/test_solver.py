@@ -13,7 +13,7 @@ import warp as wp
 import warpmps
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from helpers import CPU_KERNELS, NO_CPU_REASON  # noqa: E402
+from helpers import CPU_KERNELS, NO_CPU_REASON, perturb_by_roundoff  # noqa: E402
 from warpmps.config import SOUND_COURANT_BOUND
 
 
@@ -120,16 +120,6 @@ def test_guard_domain(device):
     assert info.value.cause == "particle left the domain"
 
 
-def perturb_by_roundoff(sim):
-    """Multiply every active particle's coordinates by 1 +- 6e-8 (half a float32 ulp, seeded
-    signs): the reference for how much round-off alone grows into over a run."""
-    x = sim.state.particle_x.numpy()
-    n = sim.particle_count
-    sign = np.random.default_rng(1).choice([-1.0, 1.0], size=(n, 3))
-    x[:n] = (x[:n] * (1.0 + 6e-8 * sign)).astype(np.float32)
-    sim.state.particle_x.assign(x)
-
-
 def test_reorder_preserves_particles_and_dynamics(device):
     a, b, c = (warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0) for _ in range(3))
     for sim in (a, b, c):
@@ -163,7 +153,7 @@ def test_simulations_stepped_in_turn_do_not_disturb_each_other(device):
     graphs replay) a dam break stepped in turn with a hydrostatic tank queried the tank's grid
     on CUDA (measured on an H100, 2026-12-15: number densities of 0 inside the water, millimetre
     errors within ten steps). The runs are deterministic (bit-identical repeats on the CPU and on
-    the H100), so 1e-6 m only allows for nothing but a different launch order."""
+    the H100): 1e-6 m is far below the millimetres of the bug and far above a last-bit difference."""
     def dam():
         return warpmps.Simulation("dam_break", device=device, d0=0.02, reorder_interval=0)
 

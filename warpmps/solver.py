@@ -39,6 +39,7 @@ once into a CUDA graph and replayed.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -135,8 +136,6 @@ class Solver:
             # list shorter than that sends most particles to the grid, paying for both
             need = 4.0 / 3.0 * math.pi * (self.neighbors.radius / (model.params.query_radius / model.params.re_ratio)) ** 3
             if need > 0.9 * cfg.neighbor_list_size:
-                import warnings
-
                 warnings.warn(f"neighbor_list_size = {cfg.neighbor_list_size} is short for the list radius "
                               f"{self.neighbors.radius:.4g} m (about {need:.0f} neighbours per particle): most particles will "
                               f"query the hash grid instead; allowed [0, 1024], use about {int(1.4 * need)} or 0", stacklevel=3)
