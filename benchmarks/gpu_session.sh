@@ -12,6 +12,9 @@
 #                 stage breakdown
 #   PHASE=two     the second call after PHASE=one: the agreement recording, throughput at 0.25M, 4M
 #                 and 16M, and the CUDA tests of the other test files
+#   PHASE=final   one call on the finished code: every CUDA test, the bridge 10 s run, throughput at
+#                 1M (100 steps from rest and 0.15 s of flow), the hydrostatic CI case's probes and the
+#                 dam break at a/d0 = 40
 #   PHASE=hydro   the hydrostatic case over resolutions ($HYDRO_D0) and sound Courant numbers ($HYDRO_CS):
 #                 how much its probes depend on the round-off path
 # Run from the project root with warp importable.
@@ -73,6 +76,19 @@ two)
   grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
   timeout ${T_TESTS:-200} python3 -m pytest -q -ra -k cuda --ignore=tests/test_solver.py --ignore=tests/test_physics.py tests > "$OUT/pytest_cuda_rest.log" 2>&1
   tail -4 "$OUT/pytest_cuda_rest.log"
+  ;;
+final)
+  timeout ${T_TESTS:-300} python3 -m pytest -q -ra --durations=10 -k cuda tests > "$OUT/pytest_cuda.log" 2>&1
+  echo "rc=$?" >> "$OUT/pytest_cuda.log"
+  tail -6 "$OUT/pytest_cuda.log"
+  timeout ${T_BRIDGE:-130} python3 benchmarks/bridge_run.py --device cuda --duration 10 --max-wall ${MAX_WALL:-100} --print-every 40 --out "$OUT/bridge" > "$OUT/bridge.log" 2>&1
+  tail -3 "$OUT/bridge.log" | cut -c1-400
+  timeout 60 python3 benchmarks/throughput.py --device cuda --label final --particles 1000000 --steps 100 --stages --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
+  timeout 60 python3 benchmarks/throughput.py --device cuda --label final_flow --particles 1000000 --flow 0.15 --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
+  grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
+  timeout 90 python3 benchmarks/validation_runs.py --device cuda --hydrostatic 0.02 --out "$OUT/val" > "$OUT/val.log" 2>&1
+  timeout ${T_VAL:-150} python3 benchmarks/validation_runs.py --device cuda --dam-break 40 --out "$OUT/val" >> "$OUT/val.log" 2>&1
+  tail -4 "$OUT/val.log" | cut -c1-400
   ;;
 hydro)
   for d0 in ${HYDRO_D0:-0.025 0.02 0.0167 0.0125}; do for cs in ${HYDRO_CS:-0.19 0.2 0.21}; do

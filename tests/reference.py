@@ -45,6 +45,15 @@ def neighbour_sets(x, radius):
     return [set(int(j) for j in np.nonzero((r[i] < radius) & (np.arange(n) != i))[0]) for i in range(n)]
 
 
+def overlapping(x, d, fraction):
+    """[N] bool: particle i has a partner j != i with |x_j - x_i| < fraction (d_i + d_j) / 2."""
+    _, r = pairs(x)
+    lim = fraction * 0.5 * (np.asarray(d, np.float64)[:, None] + np.asarray(d, np.float64)[None, :])
+    close = r < lim
+    np.fill_diagonal(close, False)
+    return close.any(axis=1)
+
+
 def _is(kind, names):
     return np.isin(np.asarray(kind), names)
 

@@ -88,7 +88,8 @@ def build(x, kinds, device, *, spare, d=None, rho=None, v=None, body=None, bodie
     for i in range(n):
         b.add_particles(x[i], str(kinds[i]), diameter=d[i], density=rho[i], velocity=v[i], body=int(body[i]))
     b.bodies.extend(bodies)
-    model, state = b.finalize(cfg or config(), C, device, capacity=n + spare, require_bodies=False)
+    model, state = b.finalize(cfg or config(), C, device, capacity=n + spare, require_bodies=False,
+                              overlap_fraction=None)  # kernel tests place particles freely
     assert model.capacity == n + spare and int(state.particle_count.numpy()[0]) == n
     return model, state
 
@@ -333,7 +334,8 @@ def outflow_scene(device, seed):
             b.add_body(shape, body_cases[o - n_loose][0], velocity=rng.normal(0, 1, 3))
     # body indices follow the order add_body was called in: map them back to the cases
     case_of_body = [o - n_loose for o in order if o >= n_loose]
-    model, state = b.finalize(config(), C, device, capacity=b.count + 8, require_bodies=True)
+    model, state = b.finalize(config(), C, device, capacity=b.count + 8, require_bodies=True,
+                              overlap_fraction=None)  # kernel test: particles placed on top of each other freely
     n, cap = b.count, model.capacity
     q = state.body_q.numpy()
     for k, case in enumerate(case_of_body):
@@ -593,7 +595,8 @@ def test_reorder_compaction(device):
         if i == 35:
             b.add_body(shape, (-0.2, 0.1, 0.0), orientation=random_quat(rng), velocity=(0.5, 0.0, 0.0))
         b.add_particles(x[i], str(kinds[i]), diameter=d[i], density=rng.uniform(900, 1100), velocity=rng.normal(0, 1, 3))
-    model, state = b.finalize(config(), C, device, capacity=b.count + 10, require_bodies=True)
+    model, state = b.finalize(config(), C, device, capacity=b.count + 10, require_bodies=True,
+                              overlap_fraction=None)  # random placement (kernel test)
     n, cap = b.count, model.capacity
     set_array(state.particle_p, rng.uniform(100.0, 5000.0, cap))
     set_array(state.particle_n, rng.uniform(10.0, 20.0, cap))

@@ -108,7 +108,8 @@ def setup(cloud, device, config, spare=24, seed=1):
     for i in range(cloud.n):
         b.add_particles(cloud.x[i], str(cloud.kind[i]), diameter=cloud.d[i], density=cloud.rho[i], velocity=cloud.v[i],
                        body=int(cloud.body[i]))
-    model, state = b.finalize(config, C, device, capacity=cloud.n + spare, require_bodies=False)  # MPS kernels only
+    model, state = b.finalize(config, C, device, capacity=cloud.n + spare, require_bodies=False,
+                                overlap_fraction=None)  # MPS kernels only; the random cloud's pairs overlap by design
     n, cap = cloud.n, model.capacity
     assert cap == n + spare and int(state.particle_count.numpy()[0]) == n
     # the inputs the kernels see are exactly the cloud's (float32) values
@@ -467,6 +468,47 @@ def test_collision(device):
     assert_close(x_out.numpy()[: s.n], xw, sx, RTOL_SUM, "collision x", cloud.kind)
     assert_passthrough(x_out, s.x, s.n, "collision x")
     assert_passthrough(v_out, vel_w, s.n, "collision v")
+
+
+# ============================================================================= initial overlap check
+@pytest.mark.parametrize("fraction", [0.4, 0.7])
+def test_overlap(device, fraction):
+    """The overlap kernel flags exactly the particles with a partner closer than fraction (d_i + d_j) / 2,
+    ignores inactive slots (moved into the cloud by setup) and reports the lowest flagged slot."""
+    cfg = SolverConfig(sound_speed=C)
+    cloud = make_cloud(83, thresholds=lambda c: [fraction * 0.5 * (c.d[:, None] + c.d[None, :])])
+    s = setup(cloud, device, cfg)
+    want = ref.overlapping(cloud.x, cloud.d, fraction)
+    assert 5 <= np.count_nonzero(want) < s.n  # some flagged, some not (a real test of the cut)
+    hits = wp.zeros(1, dtype=wp.int32, device=device)
+    first = wp.array([s.cap], dtype=wp.int32, device=device)
+    ops.launch_overlap(s.model.device, s.cap, s.grid, s.state.particle_count, fraction, float(cloud.d.max()),
+                       s.model.particle_diameter, s.x, hits, first)
+    assert int(hits.numpy()[0]) == np.count_nonzero(want)
+    assert int(first.numpy()[0]) == int(np.argmax(want))
+
+
+def test_finalize_refuses_overlapping_particles(device):
+    """A water particle placed 0.2 d0 from another is bad input: finalize refuses it, naming both, before
+    any Model exists; the same scene without it builds."""
+    def scene(extra):
+        b = SceneBuilder(D0)
+        b.add_fluid_block((0, 0, 0), (0.4, 0.4, 0.4))
+        b.add_tank((0, 0, 0), (0.4, 0.4, 0.6))
+        if extra:
+            b.add_particles([[0.25 + 0.2 * D0, 0.25, 0.25]], "fluid")  # 0.2 d0 from the block particle at (0.25, 0.25, 0.25)
+        return b
+
+    cfg = SolverConfig(sound_speed=C)
+    model, _ = scene(False).finalize(cfg, C, device)
+    n = model.capacity
+    with pytest.raises(ValueError, match=r"initial particles \d+ and \d+ overlap: distance 0.02 m < 0.05 m") as e:
+        scene(True).finalize(cfg, C, device)
+    msg = str(e.value)
+    assert "min_fraction = 0.5" in msg and "2 particles have an overlapping partner" in msg
+    assert f"and {n} overlap" in msg  # the added particle is the last one, its partner is named first
+    with pytest.raises(ValueError, match="min_fraction = 1.5 is out of range: allowed \\(0, 1\\]"):
+        scene(True).check_overlaps(1.5)
 
 
 # ============================================================================= integration

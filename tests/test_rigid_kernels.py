@@ -174,7 +174,7 @@ def setup(cloud, device, config, spare=24, seed=1, orient=True):
             order += list(sel[cloud.kind[sel] == name])
     perm = np.array(order)
     mc = cloud.take(perm)
-    model, state = b.finalize(config, C, device, capacity=cloud.n + spare)
+    model, state = b.finalize(config, C, device, capacity=cloud.n + spare, overlap_fraction=None)  # the cloud overlaps by design
     n, cap = cloud.n, model.capacity
     assert cap == n + spare and int(state.particle_count.numpy()[0]) == n and model.body_count == cloud.body_count
     # the inputs the kernels see are exactly the cloud's (float32) values

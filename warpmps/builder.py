@@ -8,7 +8,9 @@ dummy particles (number density only), enough to fill the r_e = 2.1 d support of
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
+from . import ops
 from .model import KIND_NAMES, Model
 from .state import State
 
@@ -153,37 +155,54 @@ class SceneBuilder:
         x = np.concatenate(self._x)
         return x.min(axis=0), x.max(axis=0)
 
-    def check_overlaps(self, min_fraction=0.5):
-        """Reject particles closer than min_fraction * (d_i + d_j)/2 (overlapping initial particles)."""
+    def check_overlaps(self, min_fraction=0.5, device="cpu"):
+        """Refuse particles closer than ``min_fraction * (d_i + d_j) / 2`` (overlapping initial
+        particles, e.g. a water block placed into a wall) with a ValueError naming the first pair.
+
+        Runs the ``overlap`` kernel over a hash grid on ``device``; ``finalize`` calls it on the
+        scene's device, so every scene is checked before a Model is returned.
+        """
+        if not 0.0 < float(min_fraction) <= 1.0:
+            raise ValueError(f"min_fraction = {min_fraction} is out of range: allowed (0, 1]")
         x = np.concatenate(self._x)
-        d = np.concatenate(self._d)
-        cell = 2.0 * d.max()
-        keys = np.floor(x / cell).astype(np.int64)
-        order = np.lexsort(keys.T[::-1])
-        from collections import defaultdict
+        if len(x) == 0:
+            return
+        d = np.concatenate(self._d).astype(np.float64)
+        kind = np.concatenate(self._kind)
+        dev = wp.get_device(device)
+        n = len(x)
+        xa = wp.array(x.astype(np.float32), dtype=wp.vec3, device=dev)
+        da = wp.array(d.astype(np.float32), dtype=float, device=dev)
+        cnt = wp.array([n], dtype=wp.int32, device=dev)
+        hits = wp.zeros(1, dtype=wp.int32, device=dev)
+        first = wp.array([n], dtype=wp.int32, device=dev)
+        d_max = float(d.max())
+        grid = wp.HashGrid(128, 128, 128, device=dev)
+        grid.build(xa, max(float(min_fraction) * d_max, 1e-9))
+        ops.launch_overlap(dev, n, grid, cnt, min_fraction, d_max, da, xa, hits, first)
+        n_hit = int(hits.numpy()[0])
+        if n_hit == 0:
+            return
+        i = int(first.numpy()[0])
+        r = np.linalg.norm(x - x[i], axis=1)
+        lim = float(min_fraction) * 0.5 * (d + d[i])
+        r[i] = np.inf
+        j = int(np.argmin(r / lim))  # the partner (float32 rounding aside: the closest relative to its limit)
+        names = {v: k for k, v in KIND_NAMES.items()}
+        raise ValueError(
+            f"initial particles {i} and {j} overlap: distance {r[j]:.3g} m < {lim[j]:.3g} m "
+            f"(allowed: at least min_fraction = {min_fraction} x their mean diameter); "
+            f"{names.get(int(kind[i]), kind[i])} at {np.round(x[i], 6).tolist()} m, {names.get(int(kind[j]), kind[j])} at "
+            f"{np.round(x[j], 6).tolist()} m; {n_hit} particles have an overlapping partner")
 
-        buckets = defaultdict(list)
-        for i in order:
-            buckets[tuple(keys[i])].append(i)
-        offs = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)]
-        for key, members in buckets.items():
-            cand = []
-            for o in offs:
-                cand.extend(buckets.get((key[0] + o[0], key[1] + o[1], key[2] + o[2]), ()))
-            cand = np.asarray(cand)
-            for i in members:
-                r = np.linalg.norm(x[cand] - x[i], axis=1)
-                lim = min_fraction * 0.5 * (d[cand] + d[i])
-                bad = (r < lim) & (cand != i)
-                if np.any(bad):
-                    j = int(cand[np.argmax(bad)])
-                    raise ValueError(f"initial particles {i} and {j} overlap: distance {r[np.argmax(bad)]:.3g} m < {lim[np.argmax(bad)]:.3g} m")
-
-    def finalize(self, solver, sound_speed, device, capacity=None, domain_margin=None, require_bodies=True):
+    def finalize(self, solver, sound_speed, device, capacity=None, domain_margin=None, require_bodies=True, overlap_fraction=0.5):
         """Build the Model and the initial State on ``device``.
 
         Every ``rigid`` / ``small_rigid`` particle must belong to a body added with add_body
-        (``require_bodies=False`` skips that check, for kernel tests that never run a body stage).
+        (``require_bodies=False`` skips that check, for kernel tests that never run a body stage),
+        and no two particles may be closer than ``overlap_fraction`` times their mean diameter
+        (:meth:`check_overlaps`; ``overlap_fraction=None`` skips it, for kernel tests on random
+        clouds).
         """
         x = np.concatenate(self._x)
         if require_bodies:
@@ -194,6 +213,8 @@ class SceneBuilder:
                 i = int(np.argmax(loose))
                 raise ValueError(f"particle {i} is of a rigid-body kind but belongs to no body (body = {int(body[i])}; "
                                  f"allowed 0..{len(self.bodies) - 1}): add rigid particles with add_body")
+        if overlap_fraction is not None:
+            self.check_overlaps(overlap_fraction, device)
         lo, hi = x.min(axis=0), x.max(axis=0)
         margin = domain_margin if domain_margin is not None else 0.25 * float(np.max(hi - lo))
         model = Model(

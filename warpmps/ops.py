@@ -9,7 +9,7 @@ from __future__ import annotations
 import warp as wp
 
 from .kernels import channel_gauges, deck_force, feeder, inflow, outflow
-from .kernels import body_pressure, collision, contact, damping, friction, rigid, gauges, guard, integration, neighbors, number_density, pressure, pressure_gradient, pressure_min, probes, reorder, timestep, viscosity
+from .kernels import body_pressure, collision, contact, damping, friction, rigid, gauges, guard, integration, neighbors, number_density, overlap, pressure, pressure_gradient, pressure_min, probes, reorder, timestep, viscosity
 
 
 def _launch(kernel, dim, inputs, outputs, device):
@@ -150,6 +150,11 @@ def launch_front_position(model, count, origin, direction, up, band, x, front):
 def launch_kinetic_energy(model, count, v, energy, speed_max):
     _launch(gauges.kinetic_energy, model.capacity, [count, model.particle_kind, model.particle_volume, model.particle_density, v],
             [energy, speed_max], model.device)
+
+
+def launch_overlap(device, n, grid, count, fraction, d_max, diameter, x, overlap_count, overlap_first):
+    """Build-time check, before a Model exists: over n particles given as arrays on device."""
+    _launch(overlap.overlap, n, [grid.id, count, float(fraction), float(d_max), diameter, x], [overlap_count, overlap_first], device)
 
 
 def launch_collision(model, grid, count, alpha, restitution, dt, x, v, x_out, v_out):

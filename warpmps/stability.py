@@ -379,17 +379,19 @@ def _collinear(res, device, quick):
 def _overlap(res, device, quick):
     """Two water particles 0.1 d0 apart in a block: the scene's overlap check refuses it."""
     from .builder import SceneBuilder
+    from .simulation import resolve_device
 
     d = 0.05
     b = SceneBuilder(d)
     b.add_fluid_block((0, 0, 0), (0.2, 0.2, 0.2))
     b.add_tank((0, 0, 0), (0.2, 0.2, 0.3))
     b.add_particles([[0.125 + 0.1 * d, 0.125, 0.125]], "fluid")
+    cfg = SolverConfig(sound_speed=10.0)
     try:
-        b.check_overlaps()
+        b.finalize(cfg, cfg.sound_speed, resolve_device(device))
     except ValueError as e:
         res.outcome = _rejected(e)
-        res.note = "SceneBuilder.check_overlaps, before finalize (no model built)"
+        res.note = "SceneBuilder.finalize (its overlap check), before a model is built"
         return
     res.outcome = "accepted (the overlap check did not refuse it)"
 

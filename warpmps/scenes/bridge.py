@@ -339,8 +339,6 @@ def build(case, device):
     inflow_per_s = g.W * g.h * U / d**3
     capacity = int(p.capacity_factor * n_initial) + p.log_count * len(shape.kinds) + int(0.5 * inflow_per_s) + 1024
     margin = 2.0 * g.fall
-    if n_initial < 200_000:  # a few seconds per 100k particles; the full scene is the same lattice code
-        b.check_overlaps()
     model, state = b.finalize(solver, solver.sound_speed, device, capacity=capacity, domain_margin=margin)
 
     # diagnostics
