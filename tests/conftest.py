@@ -21,3 +21,12 @@ if wp.is_cuda_available():
 def device(request):
     """Warp device name: every test that takes it runs on the CPU and, when available, on cuda:0."""
     return request.param
+
+
+def pytest_collection_modifyitems(config, items):
+    """With pytest-xdist (``-n 2 --dist loadgroup``), each test module runs in one worker, so the runs
+    a module caches for its tests (module fixtures, the study's and stability study's runs) are made
+    once; a test that shares a run across modules names its group itself (``xdist_group``)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))

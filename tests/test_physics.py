@@ -66,6 +66,7 @@ def test_hydrostatic_pressure(device):
     assert np.all(u[t > 0.6] < 0.05 * np.sqrt(9.81 * sim.attrs["still_water_depth"]))
 
 
+@pytest.mark.xdist_group("dam_break_ci")  # its run is shared with tests/test_study.py: one worker makes it
 def test_dam_break_front(device):
     sim = dam_break_ci(device)  # run once, shared with tests/test_study.py
     T, zs, ze, rel, rms = dam_break_front_error(sim.series_array("time"), sim.series_array("front_position"), sim.attrs["column_width"])

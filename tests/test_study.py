@@ -21,6 +21,10 @@ import pytest
 import warpmps
 from warpmps import study
 from warpmps.cli import main as cli_main
+
+# one pytest-xdist worker for the module and tests/test_physics.py::test_dam_break_front, whose
+# a/d0 = 20 run (tests/helpers.py::dam_break_ci) the resolution study reuses
+pytestmark = pytest.mark.xdist_group("dam_break_ci")
 from warpmps.config import ConfigError
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
