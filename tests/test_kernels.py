@@ -511,6 +511,22 @@ def test_finalize_refuses_overlapping_particles(device):
         scene(True).check_overlaps(1.5)
 
 
+@pytest.mark.parametrize("kw, words", [
+    ({"x": [[0.0, float("nan"), 0.0]]}, "x of particle 0 of this call = [0.0, nan, 0.0]: allowed finite"),
+    ({"diameter": 0.0}, "diameter of particle 0 of this call = 0.0: allowed finite and > 0"),
+    ({"diameter": [0.1, -0.1]}, "diameter of particle 1 of this call = -0.1: allowed finite and > 0"),
+    ({"density": float("inf")}, "density of particle 0 of this call = inf: allowed finite and > 0"),
+    ({"velocity": [[0.0, 0.0, 0.0], [1.0, float("nan"), 0.0]]}, "velocity of particle 1 of this call = [1.0, nan, 0.0]: allowed finite"),
+])
+def test_add_particles_rejects_bad_values(kw, words):
+    b = SceneBuilder(D0)
+    args = {"x": [[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]], "kind": "fluid", **kw}
+    with pytest.raises(ValueError) as e:
+        b.add_particles(**args)
+    assert words in str(e.value)
+    assert b.count == 0  # nothing half-added
+
+
 # ============================================================================= integration
 @pytest.mark.parametrize("t", [0.03, 0.2], ids=["ramp", "full_gravity"])
 def test_predictor(device, t):

@@ -28,18 +28,26 @@ class SceneBuilder:
         return int(sum(len(a) for a in self._x))
 
     def add_particles(self, x, kind, diameter=None, density=None, velocity=None, body=-1):
-        """Append particles (x: [N, 3] in m; kind: a name from KIND_NAMES)."""
+        """Append particles (x: [N, 3] in m; kind: a name from KIND_NAMES; diameter (m) and density
+        (kg/m^3): one value or one per particle, finite and > 0; velocity (m/s): [3] or [N, 3])."""
         x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
         n = len(x)
         if kind not in KIND_NAMES:
             raise ValueError(f"kind = {kind!r}: choose one of {', '.join(KIND_NAMES)}")
-        d = self.d0 if diameter is None else diameter
+        d = np.broadcast_to(np.asarray(self.d0 if diameter is None else diameter, np.float64), (n,)).copy()
+        rho = np.broadcast_to(np.asarray(self.rho0 if density is None else density, np.float64), (n,)).copy()
+        v = np.zeros((n, 3)) if velocity is None else np.array(np.broadcast_to(np.asarray(velocity, np.float64), (n, 3)))
+        for name, val, positive in (("x", x, False), ("diameter", d, True), ("density", rho, True), ("velocity", v, False)):
+            bad = ~np.isfinite(val) | ((val <= 0.0) if positive else False)
+            if np.any(bad):
+                k = int(np.argmax(bad.reshape(n, -1).any(axis=1)))
+                rng = "finite and > 0" if positive else "finite"
+                raise ValueError(f"{name} of particle {k} of this call = {val[k].tolist()}: allowed {rng}")
         self._x.append(x)
         self._kind.append(np.full(n, KIND_NAMES[kind], np.int32))
-        self._d.append(np.broadcast_to(np.asarray(d, np.float64), (n,)).copy())
-        self._rho.append(np.full(n, self.rho0 if density is None else density, np.float64))
-        v = np.zeros((n, 3)) if velocity is None else np.broadcast_to(np.asarray(velocity, np.float64), (n, 3))
-        self._v.append(np.array(v))
+        self._d.append(d)
+        self._rho.append(rho)
+        self._v.append(v)
         self._body.append(np.full(n, body, np.int32))
         self._rest.append(np.zeros((n, 3)))
         return slice(self.count - n, self.count)
