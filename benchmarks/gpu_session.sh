@@ -86,9 +86,11 @@ final)
   timeout 60 python3 benchmarks/throughput.py --device cuda --label final --particles 1000000 --steps 100 --stages --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
   timeout 60 python3 benchmarks/throughput.py --device cuda --label final_flow --particles 1000000 --flow 0.15 --json "$OUT/throughput.json" >> "$OUT/throughput.log" 2>&1
   grep '^{' "$OUT/throughput.log" | python3 -c "import sys,json; [print(r['label'], r['case'], r['particles'], round(r['ms_per_step'],3), '%.3g' % r['particle_steps_per_s']) for r in map(json.loads, sys.stdin)]"
-  timeout 90 python3 benchmarks/validation_runs.py --device cuda --hydrostatic 0.02 --out "$OUT/val" > "$OUT/val.log" 2>&1
-  timeout ${T_VAL:-150} python3 benchmarks/validation_runs.py --device cuda --dam-break 40 --out "$OUT/val" >> "$OUT/val.log" 2>&1
-  tail -4 "$OUT/val.log" | cut -c1-400
+  if [ "${VAL:-1}" = 1 ]; then  # VAL=0 leaves the validation runs out when device time is short
+    timeout 90 python3 benchmarks/validation_runs.py --device cuda --hydrostatic 0.02 --out "$OUT/val" > "$OUT/val.log" 2>&1
+    timeout ${T_VAL:-150} python3 benchmarks/validation_runs.py --device cuda --dam-break 40 --out "$OUT/val" >> "$OUT/val.log" 2>&1
+    tail -4 "$OUT/val.log" | cut -c1-400
+  fi
   ;;
 hydro)
   for d0 in ${HYDRO_D0:-0.025 0.02 0.0167 0.0125}; do for cs in ${HYDRO_CS:-0.19 0.2 0.21}; do
