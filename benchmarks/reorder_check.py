@@ -12,6 +12,7 @@ import json
 import numpy as np
 
 import warpmps
+from warpmps.cli import parse_sets
 from warpmps.solver import Solver
 
 
@@ -41,7 +42,7 @@ def main():
     args = ap.parse_args()
     if args.no_graphs:
         Solver.uses_graphs = property(lambda self: False)
-    sets = dict(kv.split("=", 1) for kv in args.set)
+    sets = parse_sets(args.set)
     a, b = (warpmps.Simulation("dam_break", device=args.device, d0=0.02, reorder_interval=0, **sets) for _ in range(2))
     if args.mode == "solo":
         hist = {}
