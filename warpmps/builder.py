@@ -16,12 +16,75 @@ from .state import State
 
 
 class SceneBuilder:
-    def __init__(self, d0: float, rho0: float = 1000.0):
+    """Collects a scene: particles (directly, or from solids, fluid regions and bodies), the
+    emitters and diagnostics of its step, root attributes for the run file and the bodies' fates.
+
+    Args:
+        d0: lattice spacing = reference particle diameter (m).
+        rho0: water density (kg/m^3).
+        device: the Warp device that inside tests of meshes and the overlap check run on.
+
+    Attributes a scene may set: ``capacity`` (particle slots, for scenes that add particles;
+    None: the initial count), ``domain_margin`` (m, the guard box around the initial particles;
+    None: 25 % of the largest side), ``attrs`` (root attributes of the run file).
+    """
+
+    def __init__(self, d0: float, rho0: float = 1000.0, device="cpu"):
+        from .config import check_range
+
+        check_range("d0", d0, 0.0, None, lo_open=True)
+        check_range("rho0", rho0, 0.0, None, lo_open=True)
         self.d0 = float(d0)
         self.rho0 = float(rho0)
+        self.device = device
         self._x, self._v, self._kind, self._d, self._rho, self._body = [], [], [], [], [], []
         self._rest = []
         self.bodies = []  # per body: dict(mass, inv_inertia, q, v, w, name)
+        self.diagnostics = []
+        self.emitters = []
+        self.attrs = {}
+        self.fates = None
+        self.body_shapes = None
+        self.capacity = None
+        self.domain_margin = None
+        self.solids = {}  # name -> (first particle id, one past the last)
+
+    # ------------------------------------------------------------------ step parts and outputs
+    def add_diagnostic(self, *diagnostics):
+        """Sample these diagnostics (see :mod:`warpmps.diagnostics`) at every output time; an
+        object with ``diagnostics()`` (several series from one pass) adds each of them."""
+        for d in diagnostics:
+            if hasattr(d, "diagnostics") and not hasattr(d, "sample"):
+                self.add_diagnostic(*d.diagnostics())
+                continue
+            if not getattr(d, "name", "") or not hasattr(d, "sample"):
+                raise ValueError(f"diagnostic {d!r} needs a name and a sample(sim) method")
+            if any(x.name == d.name for x in self.diagnostics) or d.name == "time":
+                raise ValueError(f"diagnostic name {d.name!r} is used twice: each series needs its own name")
+            self.diagnostics.append(d)
+        return diagnostics[0] if len(diagnostics) == 1 else diagnostics
+
+    def add_emitter(self, emitter):
+        """Run ``emitter.stage(solver)`` after each step's commit (inflow, outflow, feeder of
+        :mod:`warpmps.emitters`), in the order added. Particles come and go: set ``capacity``."""
+        if not hasattr(emitter, "stage"):
+            raise ValueError(f"emitter {emitter!r} needs a stage(solver) method")
+        if hasattr(emitter, "register"):
+            emitter.register(self)
+        self.emitters.append(emitter)
+        return emitter
+
+    def set_fates(self, fates):
+        """``fates(sim) -> [str per body]``, written as /bodies/fate (e.g. the bridge's logs)."""
+        if not callable(fates):
+            raise ValueError("fates must be a callable fates(sim) -> list of strings, one per body")
+        self.fates = fates
+
+    def solid_ids(self, name):
+        """(first id, one past the last id) of the particles of the solid ``name``."""
+        if name not in self.solids:
+            raise ValueError(f"solid {name!r} is not in this scene: named solids are {', '.join(self.solids) or 'none'}")
+        return self.solids[name]
 
     @property
     def count(self):

@@ -15,8 +15,6 @@ import json
 import math
 import os
 import sys
-import tempfile
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -29,7 +27,8 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("cases", help="list the built-in cases")
     r = sub.add_parser("run", help="run a case and write DIR/CASE.h5")
-    r.add_argument("case", nargs="?", default=None, help=f"a built-in case (default: {scenes.DEFAULT_CASE}, or the case of --restart)")
+    r.add_argument("case", nargs="?", default=None,
+                   help=f"a built-in case or a scene file (path/to/scene.py) (default: {scenes.DEFAULT_CASE}, or the case of --restart)")
     r.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
     r.add_argument("--out", default="out", help="output directory (default: ./out)")
     r.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the case's)")
@@ -43,6 +42,8 @@ def _parser():
                    help="per-particle fields as USD primvars: pressure, number_density, or none (default: pressure)")
     r.add_argument("--frames", action="store_true", help="also write particle frames to DIR/CASE.frames.h5")
     r.add_argument("--restart", default=None, metavar="FILE", help="continue the run from the checkpoint in FILE (a CASE.h5)")
+    r.add_argument("--changed-scene", choices=("stored", "file"), default=None,
+                   help="--restart of a scene file changed since the run: continue with the source stored in the run file, or the edited file")
     r.add_argument("--checkpoint-interval", type=float, default=None, metavar="S",
                    help="rewrite DIR/CASE.h5 with a checkpoint every S simulated seconds (default: a tenth of the duration)")
     e = sub.add_parser("export-usd", help="turn the particle frames of a run into USD")
@@ -65,20 +66,6 @@ def parse_sets(items):
         k, v = item.split("=", 1)
         overrides[k.strip()] = v.strip()
     return overrides
-
-
-def frame_step(output_interval, fps=None):
-    """(frames per second, samples per frame): every k-th sample is a frame, k >= 1 an integer."""
-    if fps is None:
-        k = max(1, int(round(1.0 / (50.0 * output_interval) + 0.4999999)))
-        return 1.0 / (k * output_interval), k
-    if not fps > 0:
-        raise ConfigError(f"--fps = {fps!r} must be > 0")
-    k = 1.0 / (fps * output_interval)
-    if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
-        raise ConfigError(f"--fps = {fps:g}: a frame must be a whole number of output intervals ({output_interval:g} s); allowed: "
-                          f"{1.0 / output_interval:g} / k for k = 1, 2, 3, ...")
-    return fps, int(round(k))
 
 
 def export_usd(args):
@@ -133,16 +120,6 @@ def _fail(msg, code=2):
     return code
 
 
-def _check_out_dir(path):
-    """The output directory must exist or be creatable, and be writable."""
-    try:
-        os.makedirs(path, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".warpmps-write-test-"):
-            pass
-    except OSError as e:
-        raise ConfigError(f"--out = {path!r} cannot be written ({e.strerror or e}): give a writable directory") from None
-
-
 def main(argv=None):
     args = _parser().parse_args(argv)
     if args.command == "export-usd":
@@ -176,10 +153,10 @@ def main(argv=None):
                     saved = {k: f.attrs[k] for k in ("case", "usd_fps", "usd_frame_every", "usd_kinds", "usd_fields") if k in f.attrs}
                     from .io.checkpoint import case_from_file
 
-                    case = case_from_file(f)
+                    case = case_from_file(f, changed_scene=args.changed_scene)
             except OSError as e:
                 raise ConfigError(f"--restart = {args.restart!r} cannot be read ({e})") from None
-            if args.case is not None and args.case != case.name:
+            if args.case is not None and args.case != case.name and not (args.case.endswith(".py") and case.definition is not None):
                 raise ConfigError(f"--restart {args.restart} holds a {case.name!r} run, not {args.case!r}")
             total = case.run.duration if args.duration is None else float(args.duration)
             if not (math.isfinite(total) and total > 0):
@@ -203,21 +180,26 @@ def main(argv=None):
             wp.init()
             if not wp.is_cuda_available():
                 raise ConfigError(f"--device = {args.device!r}: no CUDA device is available here; allowed: cpu")
-        _check_out_dir(args.out)
-        fps, per_frame = frame_step(case.run.output_interval, args.fps)
-        from .io.usd import FIELDS
-        from .model import KIND_NAMES
-
         usd_kinds = tuple(k.strip() for k in args.usd_kinds.split(",") if k.strip())
         usd_fields = () if args.usd_fields.strip() in ("none", "") else tuple(k.strip() for k in args.usd_fields.split(",") if k.strip())
-        for k in usd_kinds:
-            if k not in KIND_NAMES:
-                raise ConfigError(f"--usd-kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
-        for k in usd_fields:
-            if k not in FIELDS:
-                raise ConfigError(f"--usd-fields: {k!r} is not exportable; allowed: {', '.join(FIELDS)} or none")
-        if args.checkpoint_interval is not None and not (args.checkpoint_interval > 0 and math.isfinite(args.checkpoint_interval)):
-            raise ConfigError(f"--checkpoint-interval = {args.checkpoint_interval!r} must be > 0 (s)")
+        from .recorder import Recorder, check_out_dir, frame_step
+
+        try:
+            recorder = Recorder(args.out, usd=not args.no_usd, fps=args.fps, usd_kinds=usd_kinds, usd_fields=usd_fields, frames=args.frames,
+                                checkpoint_interval=args.checkpoint_interval)
+        except ConfigError as e:  # name the command-line option
+            msg = str(e)
+            for key, opt in (("usd_kinds", "--usd-kinds"), ("usd_fields", "--usd-fields"), ("checkpoint_interval", "--checkpoint-interval"),
+                             ("fps", "--fps")):
+                if msg.startswith(key):
+                    msg = opt + msg[len(key):]
+                    break
+            raise ConfigError(msg) from None
+        check_out_dir(args.out)
+        try:
+            frame_step(case.run.output_interval, args.fps)
+        except ConfigError as e:
+            raise ConfigError(f"--{e}") from None
     except ConfigError as e:
         return _fail(str(e))
 
@@ -225,80 +207,27 @@ def main(argv=None):
     from .solver import GuardTrip
 
     try:
-        sim = Simulation.restart(args.restart, device=args.device) if args.restart is not None else Simulation(case, device=args.device)
+        if args.restart is not None:
+            sim = Simulation.restart(args.restart, device=args.device, changed_scene=args.changed_scene)
+        else:
+            sim = Simulation(case, device=args.device)
     except (ValueError, ConfigError, OSError) as e:
         return _fail(str(e))
     path = os.path.join(args.out, f"{case.name}.h5")
     if args.restart is not None and sim.solver.reached(sim.time, total):
         return _fail(f"--restart: the run is already at t = {sim.time:g} s, at or past --duration = {total:g} s; give a longer --duration")
-    sim.attrs.update({"usd_fps": fps, "usd_frame_every": per_frame, "usd_kinds": ",".join(usd_kinds), "usd_fields": ",".join(usd_fields)})
-    usd = frames = None
+    if not args.quiet:
+        print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count} particles, d0 = {sim.model.d0:g} m, "
+              f"c = {sim.model.sound_speed:.4g} m/s, to t = {total:g} s", file=sys.stderr)
     try:
-        if not args.no_usd:
-            from .io.usd import UsdWriter
-
-            usd = UsdWriter(os.path.join(args.out, f"{case.name}.usdc"), fps, kinds=usd_kinds, fields=usd_fields)
-            if args.restart is not None:
-                usd.resume(sim)
-            else:
-                usd.begin(sim)
-                usd.write(sim)
-        if args.frames:
-            from .io.frames import FrameWriter
-
-            frames = FrameWriter(os.path.join(args.out, f"{case.name}.frames.h5"))
-            if args.restart is not None:
-                frames.resume(sim.time)
-            else:
-                frames.write(sim)
-        every = args.checkpoint_interval or total / 10.0
-        last_checkpoint = [sim.time]
-        last_frame = [sim.output_index]
-        # Frames are copied from the device at the output time, then written by one background
-        # thread, in order, while the next steps run: the step waits only for the copy.
-        writer = ThreadPoolExecutor(max_workers=1)
-        pending = []
-
-        def settle(block=False):
-            while pending and (block or pending[0].done()):
-                pending.pop(0).result()  # re-raises a failed write
-
-        def on_output(s):
-            settle()
-            at_output_time = abs(s.time - s.output_index * case.run.output_interval) <= 1e-9 * max(1.0, s.time)
-            if at_output_time and s.output_index % per_frame == 0 and s.output_index != last_frame[0]:
-                last_frame[0] = s.output_index
-                if usd is not None:
-                    pending.append(writer.submit(usd.write_arrays, *usd.snapshot(s)))
-                if frames is not None:
-                    pending.append(writer.submit(frames.write_snapshot, frames.snapshot(s)))
-            if s.time >= last_checkpoint[0] + every - 1e-12:
-                settle(block=True)  # the run file never points past frames that are not on disk
-                s.write(path, status="running")
-                last_checkpoint[0] = s.time
-
-        if not args.quiet:
-            print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count} particles, d0 = {sim.model.d0:g} m, "
-                  f"c = {sim.model.sound_speed:.4g} m/s, to t = {total:g} s", file=sys.stderr)
-        try:
-            trip = sim.run(total - sim.time, progress=not args.quiet, raise_on_trip=False, on_output=on_output)
-            settle(block=True)
-        finally:
-            writer.shutdown(wait=True)
+        trip = sim.run(total - sim.time, progress=not args.quiet, raise_on_trip=False, outputs=recorder)
     except (OSError, ValueError) as e:
         return _fail(f"the run stopped at t = {sim.time:g} s: {e}; {path} holds the last checkpoint", code=4)
-    finally:
-        if frames is not None:
-            frames.close()
-    try:
-        sim.write(path)
-    except (OSError, ValueError) as e:
-        return _fail(f"could not write {path}: {e}", code=4)
     if isinstance(trip, GuardTrip):
         print(f"warpmps: {trip}\nwarpmps: wrote the samples up to the last good state to {path}", file=sys.stderr)
         return 3
     if not args.quiet:
-        print(f"warpmps: {sim.steps} steps in {sim.wall_time:.1f} s; wrote {path}", file=sys.stderr)
+        print(f"warpmps: {sim.steps} steps in {sim.wall_time:.1f} s; wrote {', '.join(recorder.paths)}", file=sys.stderr)
     return 0
 
 

@@ -263,12 +263,14 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class Case:
-    """A built-in case ready to run: its name, scene parameters, solver and run settings."""
+    """A case ready to run: its name, scene parameters, solver and run settings, and the
+    :class:`warpmps.Scene` that builds it (``definition``; None: the registered case ``name``)."""
 
     name: str
     scene: typing.Any
     solver: SolverConfig = field(default_factory=SolverConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    definition: typing.Any = field(default=None, compare=False, repr=False)
 
     def to_dict(self) -> dict:
         return {"case": self.name, "scene": to_dict(self.scene), "solver": to_dict(self.solver), "run": to_dict(self.run)}

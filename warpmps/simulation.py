@@ -37,16 +37,17 @@ class Simulation:
     """A running case on one device.
 
     Args:
-        case: a case name (see ``warpmps.case_names()``) or a :class:`Case`.
+        case: a case name (see ``warpmps.case_names()``), a :class:`warpmps.Scene` (instance or
+            subclass), a scene file (``path/to/scene.py``) or a :class:`Case` from make_case.
         device: 'cpu', 'cuda' (or 'cuda:N'); None picks CUDA when present.
         **overrides: case parameters by key (scene, solver or run settings), validated first.
     """
 
-    def __init__(self, case: str | Case = scenes.DEFAULT_CASE, device=None, **overrides):
-        if isinstance(case, str):
+    def __init__(self, case=scenes.DEFAULT_CASE, device=None, **overrides):
+        if not isinstance(case, Case):
             case = scenes.make_case(case, overrides)
         elif overrides:
-            raise ValueError("pass overrides with a case name, or build the Case with make_case")
+            raise ValueError("pass overrides with a case name or a Scene, or build the Case with make_case")
         self.case = case
         self.device = resolve_device(device)
         setup = scenes.build(case, self.device)
@@ -56,6 +57,7 @@ class Simulation:
         self.solver = Solver(self.model, self.state, extra_stages=[d.stage for d in self.diagnostics], post_stages=setup.post_stages)
         self.body_fates = setup.body_fates
         self.body_shapes = setup.body_shapes
+        self.solids = setup.solids
         self._compact = bool(setup.post_stages)  # particles come and go: compact the arrays at each sample
         self.series = {"time": []}
         self.series_meta = {"time": {"units": "s", "attrs": {}}}
@@ -66,6 +68,7 @@ class Simulation:
         self.bodies = {"position": [], "orientation": [], "velocity": [], "angular_velocity": []}
         self.wall_time = 0.0
         self.stopped = None  # the GuardTrip that stopped the run, if any
+        self.restarted_from = None  # the run file this simulation was restarted from
         self.output_index = 0  # samples taken after the initial one (output time k = k * output_interval)
         self._sample()
 
@@ -162,17 +165,34 @@ class Simulation:
         """/bodies/<name> as a numpy array [T, K, 3 or 4]."""
         return np.asarray(self.bodies[name])
 
-    def run(self, duration: float | None = None, progress: bool = False, raise_on_trip: bool = True, on_output=None):
+    def run(self, duration: float | None = None, progress: bool = False, raise_on_trip: bool = True, on_output=None, outputs=None):
         """Run for ``duration`` simulated seconds (default: the case's), sampling diagnostics every
         output interval. On a guard trip the run stops with the last good state and the samples so
         far; the GuardTrip is raised (or returned, with raise_on_trip=False). ``on_output(sim)`` is
-        called after each sample (the CLI writes files there, off the step's hot path)."""
+        called after each sample (off the step's hot path). ``outputs``: a
+        :class:`warpmps.Recorder` that writes the run file, USD stage and frames as the CLI does
+        (its final run file is written at the end, also after a guard trip)."""
         duration = self.case.run.duration if duration is None else duration
         if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 1e-9):
             raise ValueError(f"duration = {duration!r} is out of range: allowed [1e-09, inf) s")
         interval = self.case.run.output_interval
         t_start = self.time
         t_end = t_start + duration
+        if outputs is not None:
+            outputs.open(self, t_end)
+            user_cb = on_output
+
+            def on_output(sim):
+                outputs.on_output(sim)
+                if user_cb is not None:
+                    user_cb(sim)
+        try:
+            return self._run(t_start, t_end, interval, progress, raise_on_trip, on_output)
+        finally:
+            if outputs is not None:
+                outputs.close(self)
+
+    def _run(self, t_start, t_end, interval, progress, raise_on_trip, on_output):
         bar = ProgressBar(t_end, label=self.case.name, start=t_start, enabled=progress)
         t0 = _time.perf_counter()
         try:
@@ -207,8 +227,10 @@ class Simulation:
 
     # ------------------------------------------------------------------ restart
     @classmethod
-    def restart(cls, path, device=None):
-        """A Simulation continued from the checkpoint in the run file ``path``."""
+    def restart(cls, path, device=None, changed_scene=None):
+        """A Simulation continued from the checkpoint in the run file ``path``. A scene from a
+        file is rebuilt from the source stored in the run file; if that file has changed since,
+        ``changed_scene`` must say which to use, ``"stored"`` or ``"file"``."""
         import h5py
 
         from .io.checkpoint import case_from_file, read_checkpoint
@@ -216,13 +238,21 @@ class Simulation:
         with h5py.File(path, "r") as f:
             if "checkpoint" not in f:
                 raise ValueError(f"{path} holds no checkpoint (write one with write(path, checkpoint=True))")
-            sim = cls(case_from_file(f), device=device)
+            sim = cls(case_from_file(f, changed_scene=changed_scene), device=device)
             read_checkpoint(sim, f)
+        sim.restarted_from = str(path)
         return sim
 
     # ------------------------------------------------------------------ output
     def write(self, path, checkpoint=True, status=None):
-        """Write the HDF5 run file (atomically: written beside, then renamed)."""
+        """Write the HDF5 run file (atomically: written beside, then renamed; missing parent
+        folders are created)."""
+        import os
+
         from .io.hdf5 import write_run
+
+        parent = os.path.dirname(os.fspath(path))
+        if parent:
+            os.makedirs(parent, exist_ok=True)
 
         write_run(self, path, checkpoint=checkpoint, status=status)

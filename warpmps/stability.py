@@ -166,43 +166,47 @@ def _run_case(res, case_name, device, duration, interval, **overrides):
     return sim
 
 
-class _Custom:
-    """A scene built with SceneBuilder, run by the Solver directly (for scenes no case builds)."""
+def _run_scene(res, name, d0, fill, cfg, device, duration, interval, during=None, domain_margin=None):
+    """A scene that no built-in case covers, written on the public Scene API and run by
+    Simulation: ``fill(builder)`` adds its particles and bodies; the solver settings are ``cfg``.
+    Samples every ``interval`` (s) to ``duration`` (s); ``during(sim)`` after each sample."""
+    import dataclasses
 
-    def __init__(self, builder, config, device, domain_margin=None):
-        from .simulation import resolve_device
-        from .solver import Solver
+    from .scene import Scene
+    from .simulation import Simulation
 
-        self.model, self.state = builder.finalize(config, config.sound_speed, resolve_device(device), domain_margin=domain_margin)
-        self.solver = Solver(self.model, self.state)
-        self.rec = _Recorder(self.model, config.gravity)
+    spacing = d0
 
-    def run(self, res, duration, interval, during=None):
-        """Advance to ``duration`` (s) in ``interval`` steps, sampling; ``during(self)`` after each sample."""
-        from .solver import GuardTrip
+    @dataclasses.dataclass(frozen=True)
+    class Params:
+        d0: float = spacing
 
-        self.rec.sample(self.state, 0.0)
+    class Fixture(Scene):
+        description = "a stability-study scene"
+        solver_defaults = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
+        run_defaults = {"duration": duration, "output_interval": interval}
+
+        def build(self, b, p, solver):
+            fill(b)
+            b.domain_margin = domain_margin
+
+    Fixture.name, Fixture.Params = name, Params
+    sim = Simulation(Fixture(), device=device)
+    rec = _Recorder(sim.model, cfg.gravity)
+
+    def on_output(s):
+        rec.sample(s.state, s.time)
         if during is not None:
-            during(self)
-        t0 = _time.perf_counter()
-        trip = None
-        k = 1
-        try:
-            while True:
-                target = min(k * interval, duration)
-                self.solver.advance_to(target)
-                self.rec.sample(self.state, float(self.state.time.numpy()[0]))
-                if during is not None:
-                    during(self)
-                if target >= duration - 1e-12:
-                    break
-                k += 1
-        except GuardTrip as e:
-            trip = e
-            self.rec.sample(self.state, float(self.state.time.numpy()[0]))  # the last good state
-        res.wall_s = _time.perf_counter() - t0
-        res.outcome = _stopped(trip) if trip is not None else "stable"
-        self.rec.fill(res, self.state)
+            during(s)
+
+    on_output(sim)
+    trip = sim.run(raise_on_trip=False, on_output=on_output)
+    if trip is not None:
+        rec.sample(sim.state, sim.time)  # the last good state
+    res.wall_s = sim.wall_time
+    res.outcome = _stopped(trip) if trip is not None else "stable"
+    rec.fill(res, sim.state)
+    return sim
 
 
 def _closest(model, state, sel_a, sel_b):
@@ -272,17 +276,17 @@ def _floating(sg):
 def _log_hits_slab(res, device, quick):
     """A log (0.6 m trunk, 0.3 m of roots) at 10 m/s, roots first, into a slab of wall particles."""
     from .bodies import LogParams, log_shape
-    from .builder import SceneBuilder
 
     d = 0.1
     shape = log_shape(LogParams(d0=d, trunk_length=0.6, root_length=0.3))
     tip = shape.points[:, 0].max()
-    b = SceneBuilder(d)
-    b.add_body(shape, (-tip - 0.2, 0.0, 0.0), velocity=(10.0, 0.0, 0.0), name="log")
-    # the deck: a box of wall particles 0.3 m thick, 1.2 m across, 0.6 m high, face at x = 0
-    b.add_particles(b.lattice((0.0, -0.6, -0.3), (0.3, 0.6, 0.3)), "wall")
+
+    def fill(b):
+        b.add_body(shape, (-tip - 0.2, 0.0, 0.0), velocity=(10.0, 0.0, 0.0), name="log")
+        # the deck: a box of wall particles 0.3 m thick, 1.2 m across, 0.6 m high, face at x = 0
+        b.add_particles(b.lattice((0.0, -0.6, -0.3), (0.3, 0.6, 0.3)), "wall")
+
     cfg = SolverConfig(nu=0.0, sound_speed=100.0, reorder_interval=0)  # c = 10 x the impact speed
-    run = _Custom(b, cfg, device, domain_margin=2.0)
     worst = [np.inf]
     log_ = lambda k, bd: bd == 0  # noqa: E731
     wall = lambda k, bd: np.isin(k, _SOLID_FIXED)  # noqa: E731
@@ -290,24 +294,24 @@ def _log_hits_slab(res, device, quick):
     def during(r):
         worst[0] = min(worst[0], _closest(r.model, r.state, log_, wall))
 
-    run.run(res, 0.06 if quick else 0.15, 0.005, during)
-    v = run.state.body_v.numpy()[0]
+    sim = _run_scene(res, "log_hits_slab", d, fill, cfg, device, 0.06 if quick else 0.15, 0.005, during, domain_margin=2.0)
+    v = sim.state.body_v.numpy()[0]
     res.note = f"closest log-slab pair {worst[0] / d:.2f} d0; log velocity after {res.sim_time:.3g} s: ({v[0]:.2f}, {v[1]:.2f}, {v[2]:.2f}) m/s"
 
 
 def _head_on(res, device, quick):
     """Two logs root first into each other at 5 m/s each (10 m/s closing), no gravity."""
     from .bodies import LogParams, log_shape, quat_from_axis_angle
-    from .builder import SceneBuilder
 
     d = 0.1
     shape = log_shape(LogParams(d0=d))
     tip = shape.points[:, 0].max()
-    b = SceneBuilder(d)
-    b.add_body(shape, (-tip - 0.15, 0.0, 0.0), velocity=(5.0, 0.0, 0.0), name="log_0")
-    b.add_body(shape, (tip + 0.15, 0.05, 0.02), quat_from_axis_angle((0, 0, 1), math.pi), velocity=(-5.0, 0.0, 0.0), name="log_1")
+
+    def fill(b):
+        b.add_body(shape, (-tip - 0.15, 0.0, 0.0), velocity=(5.0, 0.0, 0.0), name="log_0")
+        b.add_body(shape, (tip + 0.15, 0.05, 0.02), quat_from_axis_angle((0, 0, 1), math.pi), velocity=(-5.0, 0.0, 0.0), name="log_1")
+
     cfg = SolverConfig(gravity=(0.0, 0.0, 0.0), nu=0.0, sound_speed=100.0, reorder_interval=0)
-    run = _Custom(b, cfg, device, domain_margin=5.0)
     worst = [np.inf]
     a = lambda k, bd: bd == 0  # noqa: E731
     c = lambda k, bd: bd == 1  # noqa: E731
@@ -315,64 +319,62 @@ def _head_on(res, device, quick):
     def during(r):
         worst[0] = min(worst[0], _closest(r.model, r.state, a, c))
 
-    run.run(res, 0.06 if quick else 0.15, 0.005, during)
-    v = run.state.body_v.numpy()[:2, 0]
+    sim = _run_scene(res, "head_on_logs", d, fill, cfg, device, 0.06 if quick else 0.15, 0.005, during, domain_margin=5.0)
+    v = sim.state.body_v.numpy()[:2, 0]
     res.note = f"closest pair of different logs {worst[0] / d:.2f} d0; x velocities after: {v[0]:.2f}, {v[1]:.2f} m/s"
 
 
 def _splash(res, device, quick):
     """Six isolated water particles and one two-particle droplet thrown about in an open tank."""
-    from .builder import SceneBuilder
-
     d = 0.05
-    b = SceneBuilder(d)
-    b.add_tank((0, 0, 0), (0.5, 0.5, 0.3))
     rng = np.random.default_rng(7)
     x = np.column_stack([rng.uniform(0.1, 0.4, 6), rng.uniform(0.1, 0.4, 6), rng.uniform(0.1, 0.25, 6)])
     x = 0.5 * d + np.round((x - 0.5 * d) / d) * d  # on the lattice, so no pair is closer than d
     x = np.unique(x, axis=0)
-    b.add_particles(x, "fluid", velocity=rng.normal(0.0, 1.5, (len(x), 3)))
-    b.add_particles([[0.275, 0.275, 0.275], [0.325, 0.275, 0.275]], "fluid", velocity=(0.0, 0.0, -2.0))
+    v = rng.normal(0.0, 1.5, (len(x), 3))
+
+    def fill(b):
+        b.add_tank((0, 0, 0), (0.5, 0.5, 0.3))
+        b.add_particles(x, "fluid", velocity=v)
+        b.add_particles([[0.275, 0.275, 0.275], [0.325, 0.275, 0.275]], "fluid", velocity=(0.0, 0.0, -2.0))
+
     cfg = SolverConfig(sound_speed=30.0)
-    run = _Custom(b, cfg, device)
-    run.run(res, 0.3 if quick else 0.6, 0.02)
-    n = int(run.state.particle_count.numpy()[0])
-    z = run.state.particle_x.numpy()[:n][run.model.particle_kind.numpy()[:n] == 0, 2]
+    sim = _run_scene(res, "splash_particles", d, fill, cfg, device, 0.3 if quick else 0.6, 0.02)
+    z = sim.positions("fluid")[:, 2]
     res.note = f"{len(z)} water particles; lowest at z = {z.min():.3f} m (floor at 0)"
 
 
 def _leaves_domain(res, device, quick):
     """A small block of water in a tank with one particle shot upward at 6 m/s out of the open top."""
-    from .builder import SceneBuilder
-
     d = 0.05
-    b = SceneBuilder(d)
-    b.add_fluid_block((0, 0, 0), (0.2, 0.2, 0.1))
-    b.add_tank((0, 0, 0), (0.2, 0.2, 0.2))
-    b.add_particles([[0.125, 0.125, 0.225]], "fluid", velocity=(0.0, 0.0, 6.0))
+
+    def fill(b):
+        b.add_fluid_block((0, 0, 0), (0.2, 0.2, 0.1))
+        b.add_tank((0, 0, 0), (0.2, 0.2, 0.2))
+        b.add_particles([[0.125, 0.125, 0.225]], "fluid", velocity=(0.0, 0.0, 6.0))
+
     cfg = SolverConfig(sound_speed=30.0)
-    run = _Custom(b, cfg, device)
-    run.run(res, 0.5, 0.02)
-    res.note = f"domain ({', '.join(f'{v:.3g}' for v in run.model.domain_lo)}) to ({', '.join(f'{v:.3g}' for v in run.model.domain_hi)}) m"
+    sim = _run_scene(res, "particle_leaves_domain", d, fill, cfg, device, 0.5, 0.02)
+    res.note = f"domain ({', '.join(f'{v:.3g}' for v in sim.model.domain_lo)}) to ({', '.join(f'{v:.3g}' for v in sim.model.domain_hi)}) m"
 
 
 def _collinear(res, device, quick):
     """A body of 5 collinear particles (singular inertia), spinning, dropped onto a wall floor."""
     from .bodies import line_shape, quat_from_axis_angle
-    from .builder import SceneBuilder
 
     d = 0.1
-    b = SceneBuilder(d)
-    xs = (np.arange(-6, 6) + 0.5) * d
-    X, Y = np.meshgrid(xs, xs, indexing="ij")
-    for layer, kind in ((0, "wall"), (1, "dummy"), (2, "dummy")):
-        b.add_particles(np.stack([X.ravel(), Y.ravel(), np.full(X.size, -0.5 * d - layer * d)], 1), kind)
-    b.add_body(line_shape(5, d, 700.0), (0.0, 0.0, 0.5), quat_from_axis_angle((0, 1, 0), 0.3), angular_velocity=(4.0, 2.0, 1.0),
-               name="line")
+
+    def fill(b):
+        xs = (np.arange(-6, 6) + 0.5) * d
+        X, Y = np.meshgrid(xs, xs, indexing="ij")
+        for layer, kind in ((0, "wall"), (1, "dummy"), (2, "dummy")):
+            b.add_particles(np.stack([X.ravel(), Y.ravel(), np.full(X.size, -0.5 * d - layer * d)], 1), kind)
+        b.add_body(line_shape(5, d, 700.0), (0.0, 0.0, 0.5), quat_from_axis_angle((0, 1, 0), 0.3), angular_velocity=(4.0, 2.0, 1.0),
+                   name="line")
+
     cfg = SolverConfig(nu=0.0, sound_speed=31.0, reorder_interval=0)
-    run = _Custom(b, cfg, device, domain_margin=1.0)
-    run.run(res, 0.5 if quick else 0.8, 0.01)
-    q = run.state.body_q.numpy()[0]
+    sim = _run_scene(res, "collinear_body", d, fill, cfg, device, 0.5 if quick else 0.8, 0.01, domain_margin=1.0)
+    q = sim.state.body_q.numpy()[0]
     res.note = f"centre z after {res.sim_time:.3g} s: {q[2]:.3f} m (0.05 m lying flat on the floor)"
 
 

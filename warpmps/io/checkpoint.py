@@ -50,10 +50,14 @@ def write_checkpoint(sim, group):
     group.attrs["step"] = int(s.step.numpy()[0])
 
 
-def case_from_file(f) -> Case:
+def case_from_file(f, changed_scene=None) -> Case:
+    """The Case of an open run file: a registered case by name, or the scene whose source the
+    file stores (a scene file; see :func:`warpmps.scene.scene_from_run_file`)."""
     from .. import scenes
+    from ..scene import scene_from_run_file
 
     cfg = json.loads(f.attrs["config"])
+    stored = scene_from_run_file(f.attrs, cfg["case"], changed_scene)
     values = {}
     values.update(cfg["scene"])
     values.update(cfg["solver"])
@@ -61,7 +65,12 @@ def case_from_file(f) -> Case:
     for k, v in list(values.items()):
         if isinstance(v, list):
             values[k] = tuple(v)
-    return scenes.make_case(cfg["case"], values)
+    if stored is None and cfg["case"] not in scenes.CASES:
+        from ..config import ConfigError
+
+        raise ConfigError(f"the run file's case {cfg['case']!r} is not registered here and the file stores no scene source: "
+                          "register the scene (warpmps.register_case) before restarting")
+    return scenes.make_case(stored if stored is not None else cfg["case"], values)
 
 
 def read_checkpoint(sim, f):

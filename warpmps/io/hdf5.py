@@ -24,6 +24,12 @@ def write_run(sim, path, checkpoint=True, status=None):
         with h5py.File(tmp, "w") as f:
             f.attrs["config"] = sim.case.to_json()
             f.attrs["case"] = sim.case.name
+            if sim.case.definition is not None:
+                from ..scene import scene_source_of
+
+                src = scene_source_of(sim.case.definition)
+                if src is not None:  # a scene of the user's: its source, so that restarts need no file
+                    f.attrs["scene_source"], f.attrs["scene_sha256"], f.attrs["scene_path"] = src
             f.attrs["warpmps_version"] = __version__
             f.attrs["warp_version"] = wp.config.version
             f.attrs["device"] = str(sim.device) + (f" ({sim.device.name})" if sim.device.is_cuda else "")

@@ -1,8 +1,9 @@
-"""Built-in cases. ``make_case(name, **overrides)`` returns a validated :class:`warpmps.config.Case`.
+"""Built-in cases, written on the public :class:`warpmps.Scene` API like any user scene.
 
-Each case module defines a frozen ``Params`` dataclass (scene geometry, with ``d0``), a
-``DESCRIPTION``, default solver and run settings, the flow speed used for the default sound speed
-(c = 10 x that speed), and ``build(case, device)`` returning a :class:`Setup`.
+``make_case(scene, **overrides)`` returns a validated :class:`warpmps.config.Case` for a case
+name, a Scene (instance or subclass) or a scene file (``path/to/scene.py``); ``build(case,
+device)`` runs the scene's ``build`` on a :class:`warpmps.SceneBuilder` and returns the
+:class:`Setup` a Simulation runs.
 """
 
 from __future__ import annotations
@@ -11,12 +12,18 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ..config import Case, ConfigError, RunConfig, SolverConfig, field_types, parse_value
-from . import bridge, dam_break, floating_log, friction_slide, hydrostatic, log_drop
+from ..scene import Scene, as_scene, load_scene_file
+from .bridge import BRIDGE, BRIDGE_SMALL
+from .dam_break import DAM_BREAK, DAM_BREAK_3D
+from .floating_log import FLOATING_LOG
+from .friction_slide import FRICTION_SLIDE
+from .hydrostatic import HYDROSTATIC
+from .log_drop import LOG_DROP
 
 
 @dataclass
 class Setup:
-    """What a case builds: the model, its initial state, diagnostics and root attributes."""
+    """What a scene builds: the model, its initial state, diagnostics and root attributes."""
 
     model: object
     state: object
@@ -26,40 +33,13 @@ class Setup:
     post_stages: list = field(default_factory=list)  # stages after the commit: inflow, outflow, feeder
     body_fates: object = None  # callable(sim) -> one string per body, written as /bodies/fate
     body_shapes: list = None  # per body (rest offsets [N, 3] m, diameters [N] m), for bodies without particles at the start
+    solids: dict = field(default_factory=dict)  # name -> (id_lo, id_hi) of the named solids
 
 
-@dataclass(frozen=True)
-class CaseSpec:
-    name: str
-    description: str
-    params: type
-    solver_defaults: dict
-    run_defaults: dict
-    reference_speed: callable
-    build: callable
-    scene_solver_defaults: callable = None
-    scene_defaults: dict = None  # scene parameters that differ from the Params defaults (variants of one scene)
+CASES: dict = {s.name: s for s in (HYDROSTATIC, DAM_BREAK, DAM_BREAK_3D, FLOATING_LOG, LOG_DROP, FRICTION_SLIDE, BRIDGE, BRIDGE_SMALL)}
+"""Case name -> Scene. warpmps.register_case adds to it."""
 
-
-CASES = {
-    "hydrostatic": CaseSpec("hydrostatic", hydrostatic.DESCRIPTION, hydrostatic.Params, hydrostatic.SOLVER_DEFAULTS,
-                            hydrostatic.RUN_DEFAULTS, hydrostatic.reference_speed, hydrostatic.build),
-    "dam_break": CaseSpec("dam_break", dam_break.DESCRIPTION, dam_break.Params, dam_break.SOLVER_DEFAULTS,
-                          dam_break.RUN_DEFAULTS, dam_break.reference_speed, dam_break.build),
-    "dam_break_3d": CaseSpec("dam_break_3d", dam_break.DESCRIPTION_3D, dam_break.Params3D, dam_break.SOLVER_DEFAULTS,
-                             dam_break.RUN_DEFAULTS, dam_break.reference_speed, dam_break.build),
-    "floating_log": CaseSpec("floating_log", floating_log.DESCRIPTION, floating_log.Params, floating_log.SOLVER_DEFAULTS,
-                             floating_log.RUN_DEFAULTS, floating_log.reference_speed, floating_log.build),
-    "log_drop": CaseSpec("log_drop", log_drop.DESCRIPTION, log_drop.Params, log_drop.SOLVER_DEFAULTS,
-                         log_drop.RUN_DEFAULTS, log_drop.reference_speed, log_drop.build),
-    "friction_slide": CaseSpec("friction_slide", friction_slide.DESCRIPTION, friction_slide.Params, friction_slide.SOLVER_DEFAULTS,
-                               friction_slide.RUN_DEFAULTS, friction_slide.reference_speed, friction_slide.build,
-                               friction_slide.solver_defaults_for),
-    "bridge": CaseSpec("bridge", bridge.DESCRIPTION, bridge.Params, bridge.SOLVER_DEFAULTS, bridge.RUN_DEFAULTS, bridge.reference_speed,
-                       bridge.build, bridge.solver_defaults_for),
-    "bridge_small": CaseSpec("bridge_small", bridge.DESCRIPTION_SMALL, bridge.Params, bridge.SOLVER_DEFAULTS, bridge.RUN_DEFAULTS_SMALL,
-                             bridge.reference_speed, bridge.build, bridge.solver_defaults_for, bridge.SMALL_DEFAULTS),
-}
+BUILTIN = frozenset(CASES)
 
 DEFAULT_CASE = "dam_break"
 """What plain ``warpmps run`` runs (at the case's default, CI-sized resolution)."""
@@ -69,27 +49,48 @@ def case_names():
     return list(CASES)
 
 
-def allowed_keys(name):
-    spec = CASES[name]
-    return {"scene": field_types(spec.params), "solver": field_types(SolverConfig), "run": field_types(RunConfig)}
+def resolve_scene(scene) -> Scene:
+    """A Scene from a case name, a scene file path (``.py``), or a Scene instance or subclass."""
+    if isinstance(scene, str):
+        if scene.endswith(".py"):
+            return load_scene_file(scene)
+        if scene not in CASES:
+            raise ConfigError(f"case = {scene!r} is unknown: choose one of {', '.join(CASES)}, or give a scene file (.py)")
+        return CASES[scene]
+    if scene is None:
+        raise ConfigError(f"case = None: give a case name ({', '.join(CASES)}), a warpmps.Scene or a scene file (.py)")
+    return as_scene(scene)
 
 
-def make_case(name: str, overrides: dict | None = None, strings: bool = False, **kwargs) -> Case:
+def scene_of(case: Case) -> Scene:
+    if case.definition is not None:
+        return case.definition
+    if case.name not in CASES:
+        raise ConfigError(f"case {case.name!r} is not registered here: register it with warpmps.register_case, or build the Case "
+                          "with make_case(scene, ...)")
+    return CASES[case.name]
+
+
+def allowed_keys(scene):
+    sc = resolve_scene(scene)
+    return {"scene": field_types(sc.Params), "solver": field_types(SolverConfig), "run": field_types(RunConfig)}
+
+
+def make_case(scene, overrides: dict | None = None, strings: bool = False, **kwargs) -> Case:
     """Build a validated Case.
 
     Args:
-        name: a built-in case (see ``case_names()``).
+        scene: a case name (see ``case_names()``), a scene file (``.py``) or a :class:`warpmps.Scene`.
         overrides / kwargs: values for scene parameters (e.g. ``d0``), solver settings (e.g.
             ``sound_speed``, ``beta``) or run settings (``duration``, ``output_interval``), by key.
         strings: values are text (from ``--set KEY=VALUE``) and are parsed by the field's type.
     """
-    if name not in CASES:
-        raise ConfigError(f"case = {name!r} is unknown: choose one of {', '.join(CASES)}")
-    spec = CASES[name]
+    sc = resolve_scene(scene)
+    name = sc.name
     values = dict(overrides or {})
     values.update(kwargs)
-    keys = allowed_keys(name)
-    groups = {"scene": dict(spec.scene_defaults or {}), "solver": dict(spec.solver_defaults), "run": dict(spec.run_defaults)}
+    keys = allowed_keys(sc)
+    groups = {"scene": dict(sc.param_defaults or {}), "solver": dict(sc.solver_defaults or {}), "run": dict(sc.run_defaults or {})}
     for key, val in values.items():
         for group, types in keys.items():
             if key in types:
@@ -98,17 +99,33 @@ def make_case(name: str, overrides: dict | None = None, strings: bool = False, *
         else:
             allowed = sorted(set().union(*[set(t) for t in keys.values()]))
             raise ConfigError(f"unknown parameter {key!r} for case {name!r}: allowed keys are {', '.join(allowed)}")
-    scene = spec.params(**groups["scene"])
-    if spec.scene_solver_defaults is not None:  # solver settings that follow the scene (unless given)
-        for key, val in spec.scene_solver_defaults(scene).items():
-            groups["solver"].setdefault(key, val)
+    try:
+        params = sc.Params(**groups["scene"])
+    except TypeError as e:  # a Params without a default for some field
+        raise ConfigError(f"case {name!r}: {e}") from None
+    for key, val in sc.solver_defaults_for(params).items():  # solver settings that follow the scene (unless given)
+        groups["solver"].setdefault(key, val)
     solver = SolverConfig(**groups["solver"])
     if solver.sound_speed is None:
-        solver = dataclasses.replace(solver, sound_speed=10.0 * spec.reference_speed(scene, solver))
-    solver.check_time_step(scene.d0, solver.sound_speed)
+        speed = float(sc.reference_speed(params, solver))
+        if not speed > 0:
+            raise ConfigError(f"case {name!r}: reference_speed = {speed!r} m/s must be > 0 (or give sound_speed)")
+        solver = dataclasses.replace(solver, sound_speed=10.0 * speed)
+    solver.check_time_step(params.d0, solver.sound_speed)
     run = RunConfig(**groups["run"])
-    return Case(name=name, scene=scene, solver=solver, run=run)
+    builtin = name in BUILTIN and CASES.get(name) is sc
+    return Case(name=name, scene=params, solver=solver, run=run, definition=None if builtin else sc)
 
 
 def build(case: Case, device):
-    return CASES[case.name].build(case, device)
+    """Run the case's scene on a fresh SceneBuilder and finalize it on ``device``."""
+    from ..builder import SceneBuilder
+
+    sc = scene_of(case)
+    b = SceneBuilder(case.scene.d0, case.solver.rho0, device=device)
+    b.domain_margin = case.solver.domain_margin
+    sc.build(b, case.scene, case.solver)
+    model, state = b.finalize(case.solver, case.solver.sound_speed, device, capacity=b.capacity, domain_margin=b.domain_margin)
+    names = [bd["name"] for bd in b.bodies]
+    return Setup(model, state, list(b.diagnostics), dict(b.attrs), body_names=names, post_stages=[e.stage for e in b.emitters],
+                 body_fates=b.fates, body_shapes=b.body_shapes, solids=dict(b.solids))

@@ -57,7 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import LogParams, log_shape, quat_from_axis_angle
-from ..builder import SceneBuilder
+from ..scene import Scene
 from ..config import ConfigError, check_range
 from ..diagnostics import ChannelLevel, DeckForce, Froude, LogsNearDeck, ParticleAccounting, SectionDischarge
 from ..emitters import Inflow, LogFeeder, Outflow
@@ -275,10 +275,7 @@ def classify(g: Geometry, p: Params):
     return (xs, ys, zs), klass
 
 
-def build(case, device):
-    from . import Setup
-
-    p, solver = case.scene, case.solver
+def build(b, p: Params, solver):
     g = Geometry(p)
     d = g.d
     (xs, ys, zs), klass = classify(g, p)
@@ -287,7 +284,6 @@ def build(case, device):
     near = [None] + [_dilate(open_, k) for k in (1, 2, 3)]
     solid = klass >= 2
     U = inflow_velocity(p, solver)
-    b = SceneBuilder(d, solver.rho0)
 
     in_channel = (Y >= 0) & (Y < g.W)
     water = open_ & in_channel & (X >= 0) & (X < g.L - g.weir_t) & (Z < g.h)
@@ -338,8 +334,8 @@ def build(case, device):
     n_initial = b.count
     inflow_per_s = g.W * g.h * U / d**3
     capacity = int(p.capacity_factor * n_initial) + p.log_count * len(shape.kinds) + int(0.5 * inflow_per_s) + 1024
-    margin = 2.0 * g.fall
-    model, state = b.finalize(solver, solver.sound_speed, device, capacity=capacity, domain_margin=margin)
+    b.capacity = capacity
+    b.domain_margin = 2.0 * g.fall
 
     # diagnostics
     th = slope_angle(p)
@@ -349,27 +345,25 @@ def build(case, device):
     inflow_level = ChannelLevel("level_inflow", p.discharge_x * p.scale, p.level_window * p.scale, 0.0, g.W, d)
     q = SectionDischarge(p.discharge_x * p.scale, max(p.level_window * p.scale, 2 * d), 0.0, g.W)
     fr = Froude(q, inflow_level, g.W, _g_normal(solver))
-    diags = [up, down, inflow_level, q, fr]
-    diags += LogsNearDeck(x_face, p.range_length * p.scale, -g.road_w, g.W + g.road_w, g.deck_z0 + g.deck_t + g.up_wall, d, g.W * g.h).diagnostics()
+    b.add_diagnostic(up, down, inflow_level, q, fr)
+    b.add_diagnostic(LogsNearDeck(x_face, p.range_length * p.scale, -g.road_w, g.W + g.road_w, g.deck_z0 + g.deck_t + g.up_wall, d, g.W * g.h))
     force = DeckForce(deck_lo, deck_hi, th)
-    diags += [force] + force.parts()
-    diags += ParticleAccounting(solver.rho0 * d**3).diagnostics()
+    b.add_diagnostic(force, *force.parts())
+    b.add_diagnostic(ParticleAccounting(solver.rho0 * d**3))
 
-    post = [Inflow(0.0, g.buffer, (U, 0.0, 0.0)).stage,
-            Outflow(g.L, -g.drop, x_far=g.L + g.fall, x_back=-g.buffer - 3 * d, y_lo=-g.road_w - 3 * d, y_hi=g.W + g.road_w + 3 * d,
-                    z_floor=-g.drop - 4 * d).stage]
+    b.add_emitter(Inflow(0.0, g.buffer, (U, 0.0, 0.0)))
+    b.add_emitter(Outflow(g.L, -g.drop, x_far=g.L + g.fall, x_back=-g.buffer - 3 * d, y_lo=-g.road_w - 3 * d, y_hi=g.W + g.road_w + 3 * d,
+                          z_floor=-g.drop - 4 * d))
     if feeder is not None:
-        post.append(feeder.stage)
+        b.add_emitter(feeder)
     attrs = {"channel_length": g.L, "width": g.W, "depth": g.h, "inflow_velocity": U, "unit_discharge": U * g.h, "discharge": U * g.h * g.W,
              "froude": p.froude, "slope": p.slope, "slope_angle": th, "deck_x": g.deck_x, "deck_length": g.deck_len,
              "deck_underside": g.deck_z0, "deck_thickness": g.deck_t, "bank_height": g.bank, "road_start": g.road_start, "road_width": g.road_w,
              "weir_height": g.weir_h, "feeder_x": g.feeder_x, "log_particles": len(shape.kinds), "log_length": float(np.ptp(shape.points[:, 0]) + d),
              "scale": p.scale, "release_time": np.asarray(times, np.float64), "frame": "channel: x downstream along the bed, y across, z normal to the bed"}
-    setup = Setup(model, state, diags, attrs, body_names=[f"log_{k:03d}" for k in range(p.log_count)])
-    setup.post_stages = post
-    setup.body_shapes = [(rest, shape.diameters)] * p.log_count
-    setup.body_fates = lambda sim: log_fates(sim, g, U, attrs["log_length"], p.scale)
-    return setup
+    b.attrs.update(attrs)
+    b.body_shapes = [(rest, shape.diameters)] * p.log_count
+    b.set_fates(lambda sim: log_fates(sim, g, U, attrs["log_length"], p.scale))
 
 
 FATES = ("not released", "passed under the bridge", "held at the bridge", "on a road", "in the channel upstream")
@@ -409,3 +403,31 @@ def log_fates(sim, g: Geometry, U, log_length, scale=1.0, window=0.5):
         else:
             out.append(FATES[4])
     return out
+
+
+class Bridge(Scene):
+    name = "bridge"
+    description = DESCRIPTION
+    Params = Params
+    solver_defaults = SOLVER_DEFAULTS
+    run_defaults = RUN_DEFAULTS
+
+    def solver_defaults_for(self, p):
+        return solver_defaults_for(p)
+
+    def reference_speed(self, p, solver):
+        return reference_speed(p, solver)
+
+    def build(self, b, p, solver):
+        build(b, p, solver)
+
+
+class BridgeSmall(Bridge):
+    name = "bridge_small"
+    description = DESCRIPTION_SMALL
+    param_defaults = SMALL_DEFAULTS
+    run_defaults = RUN_DEFAULTS_SMALL
+
+
+BRIDGE = Bridge()
+BRIDGE_SMALL = BridgeSmall()

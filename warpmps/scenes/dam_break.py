@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..builder import SceneBuilder
 from ..config import check_range
 from ..diagnostics import FluidMotion, FrontPosition
+from ..scene import Scene
 
 DESCRIPTION = "quasi-2D dam break (column a x 2a, tank 4a); surge front vs Martin & Moyce"
 DESCRIPTION_3D = "full 3D dam break (tank width = width); surge front vs Martin & Moyce"
@@ -56,19 +56,37 @@ def reference_speed(p: Params, solver) -> float:
     return math.sqrt(2.0 * g * 2.0 * p.column_width) if g > 0 else 1.0
 
 
-def build(case, device):
-    from . import Setup
-
-    p, solver = case.scene, case.solver
+def build(b, p: Params, solver):
     d = p.d0
     na = max(1, round(p.column_width / d))
     a = na * d
     ny = p.slab_layers if p.width is None else max(1, round(p.width / d))
     wy = ny * d
-    b = SceneBuilder(d, solver.rho0)
     b.add_fluid_block((0, 0, 0), (a, wy, 2 * a))
     b.add_tank((0, 0, 0), (4 * a, wy, round(p.tank_height_ratio * na) * d))
-    model, state = b.finalize(solver, solver.sound_speed, device, domain_margin=solver.domain_margin)
-    diags = [FrontPosition(origin=(0.0, 0.0, 0.0), direction=(1.0, 0.0, 0.0), band=a)]
-    diags += FluidMotion().diagnostics()
-    return Setup(model, state, diags, {"column_width": a, "tank_length": 4 * a, "tank_width": wy})
+    b.add_diagnostic(FrontPosition(origin=(0.0, 0.0, 0.0), direction=(1.0, 0.0, 0.0), band=a), FluidMotion())
+    b.attrs.update({"column_width": a, "tank_length": 4 * a, "tank_width": wy})
+
+
+class DamBreak(Scene):
+    name = "dam_break"
+    description = DESCRIPTION
+    Params = Params
+    solver_defaults = SOLVER_DEFAULTS
+    run_defaults = RUN_DEFAULTS
+
+    def reference_speed(self, p, solver):
+        return reference_speed(p, solver)
+
+    def build(self, b, p, solver):
+        build(b, p, solver)
+
+
+class DamBreak3D(DamBreak):
+    name = "dam_break_3d"
+    description = DESCRIPTION_3D
+    Params = Params3D
+
+
+DAM_BREAK = DamBreak()
+DAM_BREAK_3D = DamBreak3D()

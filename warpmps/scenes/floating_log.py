@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import LogParams, log_params_of, log_shape
-from ..builder import SceneBuilder
+from ..scene import Scene
 from ..config import check_range
 from ..diagnostics import FluidMotion, SubmergedFraction
 
@@ -54,10 +54,7 @@ def reference_speed(p: Params, solver) -> float:
     return math.sqrt(2.0 * g * p.depth) if g > 0 else 1.0
 
 
-def build(case, device):
-    from . import Setup
-
-    p, solver = case.scene, case.solver
+def build(b, p: Params, solver):
     d = p.d0
     shape = log_shape(log_params_of(p), solver.rho0)
     lo, hi = shape.points.min(0) - 0.5 * d, shape.points.max(0) + 0.5 * d
@@ -66,7 +63,6 @@ def build(case, device):
     ny = int(math.ceil((span[1] + 2 * p.side_margin) / d))
     nz = max(1, round(p.depth / d))
     lx, ly, h = nx * d, ny * d, nz * d
-    b = SceneBuilder(d, solver.rho0)
     b.add_fluid_block((0, 0, 0), (lx, ly, h))
     b.add_tank((0, 0, 0), (lx, ly, h + max(4 * d, span[2])))
     # log along x, centred in the tank, its trunk bottom release_fraction * diameter below the surface
@@ -75,9 +71,23 @@ def build(case, device):
     k = b.add_body(shape, origin, name="log")
     log_x = shape.points + origin
     b.remove_fluid_near(log_x, 0.9 * d)
-    model, state = b.finalize(solver, solver.sound_speed, device, domain_margin=solver.domain_margin)
-    diags = [SubmergedFraction(k, lx * ly, 0.0)]
-    diags += FluidMotion().diagnostics()
-    attrs = {"still_water_depth": h, "tank_length": lx, "tank_width": ly, "specific_gravity": p.specific_gravity,
-             "log_volume": shape.volume}
-    return Setup(model, state, diags, attrs, body_names=["log"])
+    b.add_diagnostic(SubmergedFraction(k, lx * ly, 0.0), FluidMotion())
+    b.attrs.update({"still_water_depth": h, "tank_length": lx, "tank_width": ly, "specific_gravity": p.specific_gravity,
+                    "log_volume": shape.volume})
+
+
+class FloatingLog(Scene):
+    name = "floating_log"
+    description = DESCRIPTION
+    Params = Params
+    solver_defaults = SOLVER_DEFAULTS
+    run_defaults = RUN_DEFAULTS
+
+    def reference_speed(self, p, solver):
+        return reference_speed(p, solver)
+
+    def build(self, b, p, solver):
+        build(b, p, solver)
+
+
+FLOATING_LOG = FloatingLog()

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import box_shape, quat_from_axis_angle
-from ..builder import SceneBuilder
+from ..scene import Scene
 from ..config import check_range
 
 DESCRIPTION = "a box on a wall inclined at an angle; sliding acceleration vs g (sin - mu cos)"
@@ -71,17 +71,13 @@ def reference_speed(p: Params, solver) -> float:
     return max(math.sqrt(2.0 * g * math.sin(math.radians(p.angle)) * p.length), 1.0)
 
 
-def build(case, device):
-    from . import Setup
-
-    p, solver = case.scene, case.solver
+def build(b, p: Params, solver):
     g = math.sqrt(sum(v * v for v in solver.gravity))
     if abs(solver.gravity[1]) > 1e-9 * g or abs(solver.gravity[0] - gravity_for(p.angle, g)[0]) > 1e-6 * g:
         raise ValueError(f"friction_slide sets gravity from angle = {p.angle} degrees; the solver's gravity is {solver.gravity} "
                          f"(make the case with make_case('friction_slide', ...) so that gravity follows the angle)")
     d = p.d0
     nx, ny = round(p.length / d), round(p.width / d)
-    b = SceneBuilder(d, solver.rho0)
     xs = (np.arange(nx) + 0.5) * d - 0.25 * p.length
     ys = (np.arange(ny) + 0.5) * d - 0.5 * p.width
     X, Y = np.meshgrid(xs, ys, indexing="ij")
@@ -90,5 +86,25 @@ def build(case, device):
     shape = box_shape(p.box, d, p.specific_gravity * solver.rho0)
     z0 = -shape.points[:, 2].min() + 0.5 * d  # bottom particles touch the wall particles (r = d)
     b.add_body(shape, (0.0, 0.0, z0), quat_from_axis_angle((0, 0, 1), math.radians(p.yaw)), name="box")
-    model, state = b.finalize(solver, solver.sound_speed, device, domain_margin=solver.domain_margin or p.length)
-    return Setup(model, state, [], {"angle_deg": p.angle, "mu": solver.friction_mu}, body_names=["box"])
+    b.domain_margin = solver.domain_margin or p.length
+    b.attrs.update({"angle_deg": p.angle, "mu": solver.friction_mu})
+
+
+class FrictionSlide(Scene):
+    name = "friction_slide"
+    description = DESCRIPTION
+    Params = Params
+    solver_defaults = SOLVER_DEFAULTS
+    run_defaults = RUN_DEFAULTS
+
+    def solver_defaults_for(self, p):
+        return solver_defaults_for(p)
+
+    def reference_speed(self, p, solver):
+        return reference_speed(p, solver)
+
+    def build(self, b, p, solver):
+        build(b, p, solver)
+
+
+FRICTION_SLIDE = FrictionSlide()

@@ -17,9 +17,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..builder import SceneBuilder
 from ..config import check_range
 from ..diagnostics import FluidMotion, ProbePressure, WaterLevel
+from ..scene import Scene
 
 DESCRIPTION = "water at rest in a tank; probe pressure vs rho g h, free-surface height"
 
@@ -57,20 +57,30 @@ def reference_speed(p: Params, solver) -> float:
     return math.sqrt(2.0 * g * p.depth) if g > 0 else 1.0
 
 
-def build(case, device):
-    from . import Setup
-
-    p, solver = case.scene, case.solver
+def build(b, p: Params, solver):
     d = p.d0
     nx, ny, nz = (max(1, round(v / d)) for v in (p.length, p.width, p.depth))
     lx, ly, h = nx * d, ny * d, nz * d
-    b = SceneBuilder(d, solver.rho0)
     b.add_fluid_block((0, 0, 0), (lx, ly, h))
     b.add_tank((0, 0, 0), (lx, ly, h + 4 * d))
-    model, state = b.finalize(solver, solver.sound_speed, device, domain_margin=solver.domain_margin)
     probes = [(0.5 * lx, 0.5 * ly, h - depth) for depth in p.probe_depths]
-    motion = FluidMotion()
-    diags = [ProbePressure(probes, p.probe_depths),
-             WaterLevel("free_surface_height", [(0.5 * lx, 0.5 * ly, 0.0)], half_width=min(lx, ly) / 4.0, top=h + 4 * d)]
-    diags += motion.diagnostics()
-    return Setup(model, state, diags, {"still_water_depth": h, "tank_length": lx, "tank_width": ly, "settle_time": p.settle_time})
+    b.add_diagnostic(ProbePressure(probes, p.probe_depths),
+                     WaterLevel("free_surface_height", [(0.5 * lx, 0.5 * ly, 0.0)], half_width=min(lx, ly) / 4.0, top=h + 4 * d), FluidMotion())
+    b.attrs.update({"still_water_depth": h, "tank_length": lx, "tank_width": ly, "settle_time": p.settle_time})
+
+
+class Hydrostatic(Scene):
+    name = "hydrostatic"
+    description = DESCRIPTION
+    Params = Params
+    solver_defaults = SOLVER_DEFAULTS
+    run_defaults = RUN_DEFAULTS
+
+    def reference_speed(self, p, solver):
+        return reference_speed(p, solver)
+
+    def build(self, b, p, solver):
+        build(b, p, solver)
+
+
+HYDROSTATIC = Hydrostatic()

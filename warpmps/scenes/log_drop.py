@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import LogParams, log_params_of, log_shape, quat_from_axis_angle, quat_mul, quat_to_matrix
-from ..builder import SceneBuilder
+from ..scene import Scene
 from ..config import check_choice, check_range
 from ..diagnostics import FluidMotion
 
@@ -58,10 +58,7 @@ def reference_speed(p: Params, solver) -> float:
     return math.sqrt(2.0 * g * top) if g > 0 else 1.0
 
 
-def build(case, device):
-    from . import Setup
-
-    p, solver = case.scene, case.solver
+def build(b, p: Params, solver):
     d = p.d0
     shape = log_shape(log_params_of(p), solver.rho0)
     com = (shape.diameters[:, None] ** 3 * shape.points).sum(0) / np.sum(shape.diameters**3)
@@ -70,7 +67,6 @@ def build(case, device):
     side = n * d
     rise = math.sin(math.radians(abs(p.tilt))) * half_len
     top = p.logs * (p.trunk_diameter + p.gap) + 2 * rise + 2 * d
-    b = SceneBuilder(d, solver.rho0)
     if p.medium == "water":
         b.add_fluid_block((0, 0, 0), (side, side, round(p.depth / d) * d))
     height = max(top, p.depth + 4 * d) if p.medium == "water" else top
@@ -90,6 +86,23 @@ def build(case, device):
         z += p.trunk_diameter + p.gap + 2 * rise
     if p.medium == "water":
         b.remove_fluid_near(np.concatenate(all_points), 0.9 * d)
-    model, state = b.finalize(solver, solver.sound_speed, device, domain_margin=solver.domain_margin)
-    diags = FluidMotion().diagnostics() if p.medium == "water" else []
-    return Setup(model, state, diags, {"tank_side": side, "medium": p.medium}, body_names=names)
+    if p.medium == "water":
+        b.add_diagnostic(FluidMotion())
+    b.attrs.update({"tank_side": side, "medium": p.medium})
+
+
+class LogDrop(Scene):
+    name = "log_drop"
+    description = DESCRIPTION
+    Params = Params
+    solver_defaults = SOLVER_DEFAULTS
+    run_defaults = RUN_DEFAULTS
+
+    def reference_speed(self, p, solver):
+        return reference_speed(p, solver)
+
+    def build(self, b, p, solver):
+        build(b, p, solver)
+
+
+LOG_DROP = LogDrop()

@@ -1,0 +1,180 @@
+"""Recorder: the files of a run, written while it runs, the same from Python and from the CLI.
+
+    sim = warpmps.Simulation("dam_break", device="cpu")
+    rec = warpmps.Recorder("out", usd=True, frames=False)
+    sim.run(0.1, outputs=rec)          # out/dam_break.h5, out/dam_break.usdc (+ .usd_frames/)
+    rec.paths                           # every file written
+
+Files (``NAME`` is the case name unless given):
+
+- ``DIR/NAME.h5``: the run file (configuration, series, bodies, checkpoint; see
+  :mod:`warpmps.io.hdf5`), rewritten atomically every ``checkpoint_interval`` simulated seconds
+  (default: a tenth of the run) and at the end.
+- ``DIR/NAME.usdc`` (``usd=True``): the USD stage, one frame every ``1/fps`` s (fps: the largest
+  rate <= 50 that the output interval divides), frames in ``DIR/NAME.usd_frames/``.
+- ``DIR/NAME.frames.h5`` (``frames=True``): every particle at every frame.
+
+Frames are copied off the device at output times and written by one background thread, in
+order, while the next steps run; a checkpoint waits for the frames before it, so the run file never
+points past frames that are not on disk. A restarted Simulation (``Simulation.restart``) resumes
+the files beside its run file: the USD stage and frames keep what is before the checkpoint.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+from .config import ConfigError
+
+
+def frame_step(output_interval, fps=None):
+    """(frames per second, samples per frame): every k-th sample is a frame, k >= 1 an integer."""
+    if fps is None:
+        k = max(1, int(round(1.0 / (50.0 * output_interval) + 0.4999999)))
+        return 1.0 / (k * output_interval), k
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise ConfigError(f"fps = {fps!r} must be > 0")
+    k = 1.0 / (fps * output_interval)
+    if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
+        raise ConfigError(f"fps = {fps:g}: a frame must be a whole number of output intervals ({output_interval:g} s); allowed: "
+                          f"{1.0 / output_interval:g} / k for k = 1, 2, 3, ...")
+    return fps, int(round(k))
+
+
+def check_out_dir(path, label="--out"):
+    """The output directory must exist or be creatable, and be writable."""
+    import tempfile
+
+    try:
+        os.makedirs(path, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".warpmps-write-test-"):
+            pass
+    except OSError as e:
+        raise ConfigError(f"{label} = {path!r} cannot be written ({e.strerror or e}): give a writable directory") from None
+
+
+class Recorder:
+    """Writes a run's files while Simulation.run advances (``sim.run(T, outputs=recorder)``).
+
+    Args:
+        out: output directory (created if missing).
+        name: file stem (default: the case name).
+        usd: write the USD stage. fps: its frame rate (None: from the output interval).
+        usd_kinds: particle kinds shown as water points; usd_fields: per-particle primvars
+            (``pressure``, ``number_density``).
+        frames: also write every particle at every frame to ``NAME.frames.h5``.
+        checkpoint_interval: rewrite the run file with a checkpoint every this many simulated
+            seconds (None: a tenth of the run).
+    """
+
+    def __init__(self, out="out", name=None, usd=True, fps=None, usd_kinds=("fluid",), usd_fields=("pressure",), frames=False,
+                 checkpoint_interval=None):
+        from .io.usd import FIELDS
+        from .model import KIND_NAMES
+
+        usd_kinds = (usd_kinds,) if isinstance(usd_kinds, str) else tuple(usd_kinds)
+        usd_fields = (usd_fields,) if isinstance(usd_fields, str) else tuple(usd_fields)
+        for k in usd_kinds:
+            if k not in KIND_NAMES:
+                raise ConfigError(f"usd_kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
+        for k in usd_fields:
+            if k not in FIELDS:
+                raise ConfigError(f"usd_fields: {k!r} is not exportable; allowed: {', '.join(FIELDS)} or none")
+        if checkpoint_interval is not None and not (isinstance(checkpoint_interval, (int, float)) and math.isfinite(checkpoint_interval)
+                                                    and checkpoint_interval > 0):
+            raise ConfigError(f"checkpoint_interval = {checkpoint_interval!r} must be > 0 (s)")
+        if fps is not None and not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+            raise ConfigError(f"fps = {fps!r} must be > 0")
+        if name is not None and (not isinstance(name, str) or not name or os.sep in name):
+            raise ConfigError(f"name = {name!r}: a file stem without a folder")
+        self.out = os.fspath(out)
+        self.name = name
+        self.usd = bool(usd)
+        self.fps = fps
+        self.usd_kinds = usd_kinds
+        self.usd_fields = usd_fields
+        self.frames = bool(frames)
+        self.checkpoint_interval = checkpoint_interval
+        self.paths = []
+        self._open = False
+
+    def stem(self, sim):
+        return os.path.join(self.out, self.name or sim.case.name)
+
+    @property
+    def run_file(self):
+        return self._path
+
+    def open(self, sim, t_end):
+        """Prepare the files for a run of sim to t_end (s): write (or resume) the first frame."""
+        check_out_dir(self.out, "out")
+        stem = self.stem(sim)
+        self._path = stem + ".h5"
+        interval = sim.case.run.output_interval
+        self._interval = interval
+        self._fps, self._per_frame = frame_step(interval, self.fps)
+        resume = getattr(sim, "restarted_from", None) is not None and os.path.exists(stem + ".h5")
+        sim.attrs.update({"usd_fps": self._fps, "usd_frame_every": self._per_frame, "usd_kinds": ",".join(self.usd_kinds),
+                          "usd_fields": ",".join(self.usd_fields)})
+        self._usd = self._frames = None
+        self.paths = [self._path]
+        if self.usd:
+            from .io.usd import UsdWriter
+
+            self._usd = UsdWriter(stem + ".usdc", self._fps, kinds=self.usd_kinds, fields=self.usd_fields)
+            if resume:
+                self._usd.resume(sim)
+            else:
+                self._usd.begin(sim)
+                self._usd.write(sim)
+            self.paths += [stem + ".usdc", self._usd.dir]
+        if self.frames:
+            from .io.frames import FrameWriter
+
+            self._frames = FrameWriter(stem + ".frames.h5")
+            if resume:
+                self._frames.resume(sim.time)
+            else:
+                self._frames.write(sim)
+            self.paths.append(stem + ".frames.h5")
+        self._every = self.checkpoint_interval or max(t_end - sim.time, 1e-12) / 10.0
+        self._last_checkpoint = sim.time
+        self._last_frame = sim.output_index
+        self._writer = ThreadPoolExecutor(max_workers=1)
+        self._pending = []
+        self._open = True
+
+    def _settle(self, block=False):
+        while self._pending and (block or self._pending[0].done()):
+            self._pending.pop(0).result()  # re-raises a failed write
+
+    def on_output(self, sim):
+        """After each sample: queue the frame (at frame times) and write a checkpoint when due."""
+        self._settle()
+        at_output_time = abs(sim.time - sim.output_index * self._interval) <= 1e-9 * max(1.0, sim.time)
+        if at_output_time and sim.output_index % self._per_frame == 0 and sim.output_index != self._last_frame:
+            self._last_frame = sim.output_index
+            if self._usd is not None:
+                self._pending.append(self._writer.submit(self._usd.write_arrays, *self._usd.snapshot(sim)))
+            if self._frames is not None:
+                self._pending.append(self._writer.submit(self._frames.write_snapshot, self._frames.snapshot(sim)))
+        if sim.time >= self._last_checkpoint + self._every - 1e-12:
+            self._settle(block=True)  # the run file never points past frames that are not on disk
+            sim.write(self._path, status="running")
+            self._last_checkpoint = sim.time
+
+    def close(self, sim, write=True):
+        """Finish the frames and write the final run file (``write=False``: only finish)."""
+        if not self._open:
+            return
+        self._open = False
+        try:
+            self._settle(block=True)
+        finally:
+            self._writer.shutdown(wait=True)
+            if self._frames is not None:
+                self._frames.close()
+        if write:
+            sim.write(self._path)
