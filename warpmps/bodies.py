@@ -200,3 +200,101 @@ def log_shape(p: LogParams = LogParams(), rho0=1000.0):
                 kinds.append(np.full(len(mid), "small_rigid"))
                 diam.append(np.full(len(mid), p.small_ratio * d))
     return BodyShape(np.concatenate(pts), np.concatenate(kinds), np.concatenate(diam), p.specific_gravity * rho0)
+
+
+def mesh_shape(mesh, d0, density, small_ratio=0.29, small_particles=True, device="cpu", origin=None) -> BodyShape:
+    """A rigid body (a log, a piece of debris) from a closed triangle mesh, in the mesh's own frame.
+
+    Rigid particles (kind ``rigid``, diameter ``d0``) sit at the cell centres of a cubic lattice of
+    spacing ``d0`` that lie inside ``mesh`` (:func:`warpmps.meshes.inside`, run on ``device``). The
+    lattice is ``origin + (i + 1/2) d0`` when ``origin`` (m, [3]) is given; with ``origin=None`` its
+    cell centres are symmetric about the mesh's bounding-box centre c along each axis: at c + k d0
+    where the box side L rounds to an odd number of d0 (round(L / d0)), at c + (k + 1/2) d0 where it
+    rounds to an even one (0 included). A box whose sides are whole multiples of d0 thus gets
+    exactly the particles of :func:`box_shape`, and no cell centre comes within d0 / 4 of a
+    bounding-box face (where the inside test is undefined).
+
+    Small particles (kind ``small_rigid``, diameter ``small_ratio * d0``; when ``small_particles``):
+    one at the midpoint of every lattice-adjacent (6-neighbour) pair of rigid particles (i, i + e_a)
+    that are *exposed on the same face*: for some direction n perpendicular to e_a, both neighbour
+    cells i + n and i + e_a + n are empty. Both are then surface particles (a surface particle has at
+    least one of its 6 neighbour cells empty), and the midpoint lies in the body's surface layer,
+    in the gap between two surface particles that another body's small particles (0.29 d0) could
+    otherwise slip through; pairs inside the body, or meeting only at a concave edge, get none. On
+    a cube of 3 x 3 x 3 cells this gives the 12 in-plane pairs of each of the 6 faces, less the 24
+    pairs on the 12 edges counted twice: 48.
+
+    Relation to the paper's rule (BRIEF section 6; :func:`log_shape`): the paper puts small particles
+    at the midpoints between consecutive particles of each root row, i.e. between neighbours d0
+    apart on a part of the body so thin that each of its particles is exposed. On a lattice body
+    one or two particles across (a root built on the lattice) the rule here gives the same midpoints
+    along every row, plus the midpoints across the two rows where both are exposed on a common side
+    (the paper's roots do not state those); on a bulky body it extends the same idea to every face,
+    the parts another body's thin parts can reach.
+
+    ``density`` (kg/m^3) is the body's (every particle has it; masses rho d_i^3). Refuses (ValueError
+    naming the mesh, its volume and d0) a mesh that holds no lattice cell, or whose filled volume
+    (rigid count * d0^3) is below half the mesh volume: too thin for the lattice at that d0. (A
+    mesh thinner than d0 whose lattice layer happens to fall inside it is filled over its volume;
+    that is not refused.)
+    """
+    from . import meshes as _meshes  # noqa: PLC0415  (meshes imports warp; keep this module light)
+
+    d = float(d0)
+    check_range("d0", d, 0.0, None, lo_open=True)
+    check_range("small_ratio", small_ratio, 0.0, 1.0, lo_open=True)
+    lo, hi = mesh.bounds()
+    lo = np.asarray(lo, np.float64)
+    hi = np.asarray(hi, np.float64)
+    if origin is None:
+        n = np.round((hi - lo) / d).astype(np.int64)
+        o = 0.5 * (lo + hi) + np.where(n % 2 == 1, -0.5, 0.0) * d  # centres o + (i + 1/2) d
+    else:
+        o = np.asarray(origin, np.float64).reshape(-1)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise ValueError(f"mesh {mesh.name!r}: origin = {origin!r} must be three finite numbers (m)")
+    # candidate cells: every centre in [lo - d/2, hi + d/2]
+    i_min = np.floor((lo - o) / d - 0.5).astype(np.int64)
+    i_max = np.ceil((hi - o) / d - 0.5).astype(np.int64)
+    axes = [o[a] + (np.arange(i_min[a], i_max[a] + 1) + 0.5) * d for a in range(3)]
+    shape3 = tuple(len(x) for x in axes)
+    g = np.meshgrid(*axes, indexing="ij")
+    cand = np.stack([x.ravel() for x in g], axis=1)
+    occ = _meshes.inside(mesh, cand, device).reshape(shape3)
+    count = int(occ.sum())
+    vol = float(mesh.volume())
+    if count == 0:
+        raise ValueError(f"mesh {mesh.name!r} (volume {vol:.4g} m^3) holds no lattice cell at d0 = {d:g} m: "
+                         f"too thin for the lattice at d0 = {d:g} m (use a smaller d0 or a thicker mesh)")
+    if count * d**3 < 0.5 * vol:
+        raise ValueError(f"mesh {mesh.name!r} (volume {vol:.4g} m^3) is too thin for the lattice at d0 = {d:g} m: "
+                         f"its {count} cells fill {count * d**3:.4g} m^3, under half the mesh volume")
+    rigid = cand[occ.ravel()]
+    pts, kinds, diam = [rigid], [np.full(count, "rigid")], [np.full(count, d)]
+    if small_particles:
+        P = np.pad(occ, 1)  # empty cells around: the rolls below never wrap a filled cell's neighbour
+
+        def nb(arr, axis, step):  # nb(arr, a, s)[i] = arr[i + s e_a]
+            return np.roll(arr, -step, axis=axis)
+
+        surface = P & np.any([~nb(P, a, s) for a in range(3) for s in (-1, 1)], axis=0)
+        mids = []
+        for a in range(3):
+            pair = surface & nb(surface, a, 1)  # (i, i + e_a), both surface particles
+            exposed = np.zeros_like(P)
+            for b in range(3):
+                if b == a:
+                    continue
+                for s in (-1, 1):
+                    empty = ~nb(P, b, s)  # cell i + s e_b empty
+                    exposed |= empty & nb(empty, a, 1)  # ... and cell i + e_a + s e_b
+            idx = np.argwhere(pair & exposed) - 1 + i_min  # lattice indices of i
+            e = np.zeros(3)
+            e[a] = 0.5
+            mids.append(o + (idx + 0.5 + e) * d)
+        mids = np.concatenate(mids)
+        if len(mids):
+            pts.append(mids)
+            kinds.append(np.full(len(mids), "small_rigid"))
+            diam.append(np.full(len(mids), float(small_ratio) * d))
+    return BodyShape(np.concatenate(pts), np.concatenate(kinds), np.concatenate(diam), density)

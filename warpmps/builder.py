@@ -15,6 +15,20 @@ from .model import KIND_NAMES, Model
 from .state import State
 
 
+def _dilate1(mask):
+    """Chebyshev dilation of a boolean 3D array by one cell (26 neighbours)."""
+    out = mask.copy()
+    for axis in range(3):
+        m = out.copy()
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[axis], hi[axis] = slice(1, None), slice(None, -1)
+        m[tuple(lo)] |= out[tuple(hi)]
+        m[tuple(hi)] |= out[tuple(lo)]
+        out = m
+    return out
+
+
 class SceneBuilder:
     """Collects a scene: particles (directly, or from solids, fluid regions and bodies), the
     emitters and diagnostics of its step, root attributes for the run file and the bodies' fates.
@@ -48,6 +62,8 @@ class SceneBuilder:
         self.capacity = None
         self.domain_margin = None
         self.solids = {}  # name -> (first particle id, one past the last)
+        self.origin = (0.0, 0.0, 0.0)  # lattice of add_solid / add_fluid: cell centres origin + (i + 1/2) d0 (m)
+        self._solids, self._fluids, self._built = [], [], False
 
     # ------------------------------------------------------------------ step parts and outputs
     def add_diagnostic(self, *diagnostics):
@@ -191,6 +207,118 @@ class SceneBuilder:
         self.add_particles(pos[wall], "wall")
         self.add_particles(pos[dummy], "dummy")
 
+    # ------------------------------------------------------------------ solids and regions (geometry)
+    def add_solid(self, shape, name=None, wall_layers=1, dummy_layers=2):
+        """A fixed solid: the lattice cells (centres ``origin + (i + 1/2) d0``) inside ``shape`` (any
+        :mod:`warpmps.geometry` shape: a primitive, a channel, a pier or a closed mesh, tested on
+        the builder's device) hold wall particles within ``wall_layers`` cells (Chebyshev
+        distance) of the open space and dummy particles in the next ``dummy_layers``; deeper
+        cells hold none. Solids are filled together when the scene is finalized (or at
+        :meth:`build_solids`), so touching solids form one wall; a cell inside two solids belongs
+        to the first added. The solid's particles get contiguous ids, recorded under ``name``
+        (default: the shape's name) in ``solids``, for force diagnostics. A shape that holds no
+        lattice cell, or a mesh filled to less than half its volume, is refused as too thin for
+        the lattice."""
+        from . import geometry
+
+        if self._built:
+            raise ValueError("add_solid after build_solids: add every solid before the solids are filled")
+        if not hasattr(shape, "inside") or not hasattr(shape, "bounds"):
+            raise ValueError(f"shape = {shape!r} must be a warpmps.geometry shape (bounds() and inside(points, device))")
+        for nm, val in (("wall_layers", wall_layers), ("dummy_layers", dummy_layers)):
+            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 0 or val > 8:
+                raise ValueError(f"{nm} = {val!r} is out of range: allowed integers 0..8")
+        if wall_layers < 1:
+            raise ValueError(f"wall_layers = {wall_layers!r} is out of range: allowed integers 1..8")
+        name = name or getattr(shape, "name", None) or f"solid_{len(self._solids)}"
+        if name in {s[1] for s in self._solids}:
+            raise ValueError(f"solid name {name!r} is used twice: give each solid its own name")
+        self._solids.append((shape, name, int(wall_layers), int(dummy_layers)))
+        return name
+
+    def add_fluid(self, region, below=None, velocity=None, kind="fluid"):
+        """Water filling the lattice cells inside ``region`` (a :mod:`warpmps.geometry` shape, e.g.
+        a closed mesh or a box) that are below z = ``below`` (m, if given) and inside no solid
+        of this builder; ``velocity`` (m/s) [3]; ``kind`` "fluid" or "inflow" (an inflow buffer).
+        Filled after the solids, in the order added; a cell already filled is not filled twice."""
+        if self._built:
+            raise ValueError("add_fluid after build_solids: add every fluid region before the solids are filled")
+        if kind not in ("fluid", "inflow"):
+            raise ValueError(f"kind = {kind!r}: choose 'fluid' or 'inflow'")
+        if below is not None and not np.isfinite(below):
+            raise ValueError(f"below = {below!r} must be a finite height (m)")
+        v = None if velocity is None else np.asarray(velocity, np.float64).reshape(3)
+        self._fluids.append((region, None if below is None else float(below), v, kind))
+
+    def build_solids(self):
+        """Fill the solids and fluid regions added so far (finalize does it if not done); after
+        this, ``solids`` holds every named solid's id range and ``count`` includes them."""
+        if self._built:
+            return
+        self._built = True
+        if not self._solids and not self._fluids:
+            return
+        d = self.d0
+        origin = np.asarray(self.origin, np.float64)
+        boxes = [s[0].bounds() for s in self._solids]
+        finite = [r[0].bounds() for r in self._fluids]
+        finite = [(lo, hi) for lo, hi in finite if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))]
+        if not boxes and not finite:
+            raise ValueError("add_fluid: a region without finite bounds needs solids around it")
+        lo = np.min([b[0] for b in boxes + finite], axis=0)
+        hi = np.max([b[1] for b in boxes + finite], axis=0)
+        pad = max([wl + dl for _, _, wl, dl in self._solids], default=0) + 1
+        i0 = np.floor((lo - origin) / d).astype(np.int64) - pad
+        i1 = np.ceil((hi - origin) / d).astype(np.int64) + pad
+        shape3 = tuple(int(v) for v in (i1 - i0))
+        cells = int(np.prod(shape3))
+        if cells > 2e8:
+            raise ValueError(f"the solids span {shape3} lattice cells at d0 = {d:g} m ({cells:.3g}): allowed up to 2e8; use a larger d0")
+        axes = [origin[a] + (np.arange(i0[a], i1[a]) + 0.5) * d for a in range(3)]
+        g = np.meshgrid(*axes, indexing="ij")
+        pts = np.stack([c.ravel() for c in g], axis=1)
+        owner = np.full(len(pts), -1, np.int32)
+        for k, (shape, name, wl, dl) in enumerate(self._solids):
+            slo, shi = shape.bounds()
+            slo = np.where(np.isfinite(slo), slo, -np.inf)
+            if getattr(shape, "unbounded_below", False):
+                slo = np.array([slo[0], slo[1], -np.inf])
+            sel = np.nonzero(np.all((pts >= slo - d) & (pts <= shi + d), axis=1))[0]
+            ins = np.asarray(shape.inside(pts[sel], self.device), bool)
+            n_in = int(ins.sum())
+            if n_in == 0:
+                raise ValueError(f"solid {name!r} is too thin for the lattice: it holds no lattice cell centre at d0 = {d:g} m "
+                                 f"(bounds {np.round(slo, 6).tolist()} to {np.round(shi, 6).tolist()} m)")
+            vol = shape.volume() if hasattr(shape, "volume") else None
+            if vol is not None and n_in * d**3 < 0.5 * vol:
+                raise ValueError(f"solid {name!r} is too thin for the lattice at d0 = {d:g} m: its cells fill {n_in * d**3:.4g} m^3 "
+                                 f"of its {vol:.4g} m^3 (allowed: at least half): parts thinner than d0; use a smaller d0 or thicken them")
+            fresh = sel[ins & (owner[sel] < 0)]
+            owner[fresh] = k
+        solid = (owner >= 0).reshape(shape3)
+        open_ = ~solid
+        dist = np.full(shape3, np.iinfo(np.int32).max, np.int32)
+        reach = open_.copy()
+        for k in range(1, pad):
+            reach = _dilate1(reach)
+            newly = reach & solid & (dist == np.iinfo(np.int32).max)
+            dist[newly] = k
+        dist = dist.ravel()
+        for k, (shape, name, wl, dl) in enumerate(self._solids):
+            mine = owner == k
+            start = self.count
+            self.add_particles(pts[mine & (dist <= wl)], "wall")
+            if dl:
+                self.add_particles(pts[mine & (dist > wl) & (dist <= wl + dl)], "dummy")
+            self.solids[name] = (start, self.count)
+        filled = solid.ravel().copy()
+        for region, below, v, kind in self._fluids:
+            ins = np.asarray(region.inside(pts, self.device), bool) & ~filled
+            if below is not None:
+                ins &= pts[:, 2] < below
+            filled |= ins
+            self.add_particles(pts[ins], kind, velocity=v)
+
     def remove_fluid_near(self, points, distance):
         """Delete water particles closer than ``distance`` (m) to any of ``points`` [M, 3] (m), e.g.
         the water a body placed in a block displaces. Returns the number removed."""
@@ -275,6 +403,9 @@ class SceneBuilder:
         (:meth:`check_overlaps`; ``overlap_fraction=None`` skips it, for kernel tests on random
         clouds).
         """
+        self.build_solids()
+        if not self._x:
+            raise ValueError("the scene has no particles: add water, solids or bodies")
         x = np.concatenate(self._x)
         if require_bodies:
             kind = np.concatenate(self._kind)

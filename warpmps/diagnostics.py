@@ -292,18 +292,23 @@ class Froude(Diagnostic):
         return float(q) / (self.width * h) / math.sqrt(self.g_normal * h)
 
 
-class LogsNearDeck:
-    """Projected area of log particles within ``length`` upstream of the deck face, on the
-    cross-section (y, z) in d x d cells, over the flow section ``flow_area`` (the ratio), and the
-    number of logs with a particle in that range: two diagnostics from one pass."""
+class Blockage:
+    """Blockage of a cross-section by floating bodies: the projected area of rigid-body particles
+    (kind ``rigid``) with x in [section_x - length, section_x) (m), i.e. within ``length``
+    upstream of the section x = section_x, on the cross-section y0 <= y < y1, 0 <= z < z_top (m)
+    marked in ``cell`` x ``cell`` cells (m), over the flow section ``flow_area`` (m^2): series
+    ``ratio_name`` (1); and the number of bodies with a particle in that range: series
+    ``count_name`` (1). Two diagnostics from one pass; a scene adds the object itself
+    (``builder.add_diagnostic(blockage)`` expands it) or ``*blockage.series()``."""
 
-    def __init__(self, x_face, length, y0, y1, z_top, d, flow_area):
-        self.x0, self.x1 = float(x_face) - float(length), float(x_face)
-        self.d = float(d)
+    def __init__(self, section_x, length, y0, y1, z_top, cell, flow_area, ratio_name="projected_area_ratio", count_name="logs_in_range"):
+        self.x0, self.x1 = float(section_x) - float(length), float(section_x)
+        self.d = float(cell)
         self.y0 = float(y0)
-        self.ny = int(math.ceil((y1 - y0) / d))
-        self.nz = int(math.ceil(z_top / d))
+        self.ny = int(math.ceil((y1 - y0) / cell))
+        self.nz = int(math.ceil(z_top / cell))
         self.flow_area = float(flow_area)
+        self.ratio_name, self.count_name = str(ratio_name), str(count_name)
         self._buf = None
         self._count = 0
 
@@ -318,17 +323,18 @@ class LogsNearDeck:
         return area / self.flow_area
 
     def diagnostics(self):
+        """[ratio (1), count (1)]: the ratio's pass also counts, so the count follows it in the list."""
         parent = self
         attrs = {"x_range": np.array([self.x0, self.x1]), "flow_area": self.flow_area, "cell": self.d}
 
         class _Ratio(Diagnostic):
-            name, units = "projected_area_ratio", "1"
+            name, units = parent.ratio_name, "1"
 
             def sample(self, sim):
                 return parent._compute(sim)
 
         class _Count(Diagnostic):
-            name, units = "logs_in_range", "1"
+            name, units = parent.count_name, "1"
 
             def sample(self, sim):
                 return parent._count
@@ -338,54 +344,215 @@ class LogsNearDeck:
         c.attrs = dict(attrs, method="logs with at least one particle in the range")
         return [r, c]
 
+    def series(self):
+        """The same list as :meth:`diagnostics` (for ``builder.add_diagnostic(*blockage.series())``)."""
+        return self.diagnostics()
 
-class DeckForce(Diagnostic):
-    """Force of the water and the logs on the deck (N), [F_horizontal, F_y, F_vertical] in world
-    axes (the channel frame rotated back by the bed angle), from the pair forces of
-    kernels/deck_force.py at the sample time (instantaneous). ``deck_force_water`` and
-    ``deck_force_logs`` hold the two parts."""
 
-    name = "deck_force"
-    units = "N"
+class LogsNearDeck(Blockage):
+    """:class:`Blockage` of the bridge: the logs within ``length`` upstream of the deck face
+    x = x_face, in d x d cells; series ``projected_area_ratio`` and ``logs_in_range``."""
 
-    def __init__(self, id_lo, id_hi, slope_angle, part="total"):
-        self.id_lo, self.id_hi = int(id_lo), int(id_hi)
-        c, s = math.cos(slope_angle), math.sin(slope_angle)
-        self.e_h = np.array([c, 0.0, s])  # world horizontal, downstream, in channel coordinates
-        self.e_v = np.array([-s, 0.0, c])  # world up
-        self.part = part
-        if part != "total":
-            self.name = f"deck_force_{part}"
-        self.attrs = {"axes": "world: horizontal downstream, across, vertical up", "instantaneous": 1,
-                      "method": "pair forces of deck particles on water (pressure gradient) and logs (contact, no friction)"}
+    def __init__(self, x_face, length, y0, y1, z_top, d, flow_area):
+        super().__init__(x_face, length, y0, y1, z_top, d, flow_area)
+
+
+_GRADIENT_MODES = {"standard": 0, "symmetric": 1, "conservative": 2}
+
+
+class _SolidForcePass:
+    """One kernel pass (kernels/deck_force.py) shared by a SolidForce and its companion series.
+
+    ``get(consumer, sim)`` returns the last pass's [4, 3] float64 (water force, bodies' force (N),
+    water moment, bodies' moment (N m), model frame) and launches a new pass when ``consumer`` has
+    read the last one already: at each sample time the first of the group to be sampled launches
+    it, the others read it, whatever their order in the diagnostics list."""
+
+    def __init__(self, solid, moment_about):
+        self.solid = solid
+        self.ids = None if isinstance(solid, str) else solid
+        self.ref = tuple(float(v) for v in moment_about)
         self._out = None
-        self.source = None
+        self._last = None
+        self._count = 0  # passes launched
+        self._seen = {}  # id(consumer) -> the pass it read last
 
-    def sample(self, sim):
-        if self.source is not None:  # a part read from the total's pass
-            f = self.source._last[1 if self.part == "logs" else 0]
-            return self._world(f)
+    def resolve(self, sim):
+        if self.ids is None:
+            solids = getattr(sim, "solids", None) or {}
+            if self.solid not in solids:
+                raise ValueError(f"SolidForce: solid {self.solid!r} is not in this scene: named solids are "
+                                 f"{', '.join(map(repr, solids)) or 'none'}")
+            lo, hi = solids[self.solid]
+            self.ids = (int(lo), int(hi))
+        return self.ids
+
+    def get(self, consumer, sim):
+        key = id(consumer)
+        if self._last is None or self._seen.get(key) == self._count:
+            self._launch(sim)
+        self._seen[key] = self._count
+        return self._last
+
+    def _launch(self, sim):
         m, s, solver = sim.model, sim.state, sim.solver
+        id_lo, id_hi = self.resolve(sim)
         if self._out is None:
             from .solver import contact_params
 
-            self._out = wp.zeros(2, dtype=wp.vec3, device=m.device)
+            self._out = wp.zeros(4, dtype=wp.vec3, device=m.device)
             self._cp = contact_params(m, m.solver_config)
-            self._mode = {"standard": 0, "symmetric": 1, "conservative": 2}[m.solver_config.pressure_gradient]
+            self._mode = _GRADIENT_MODES[m.solver_config.pressure_gradient]
         solver.grid.build(s.particle_x, solver.cell_size)
-        ops.launch_deck_force(m, solver.grid, s.particle_count, self._cp, self._mode, self.id_lo, self.id_hi, s.particle_x, s.particle_p,
-                              solver.p_min, self._out)
+        ops.launch_deck_force(m, solver.grid, s.particle_count, self._cp, self._mode, id_lo, id_hi, s.particle_x, s.particle_p,
+                              solver.p_min, self._out, ref=self.ref)
         self._last = self._out.numpy().astype(np.float64)
-        return self._world(self._last[0] + self._last[1])
+        self._count += 1
+
+
+class _SolidForceSeries(Diagnostic):
+    """A companion series of a :class:`SolidForce` (moment, water part, bodies' part), read from
+    the shared pass: ``rows`` of the pass's [4, 3] output summed, in the parent's world axes."""
+
+    def __init__(self, parent, name, units, rows, attrs):
+        self.parent, self.name, self.units, self.rows, self.attrs = parent, name, units, rows, attrs
+
+    def sample(self, sim):
+        last = self.parent._pass.get(self, sim)
+        return self.parent._world(sum(last[k] for k in self.rows))
+
+
+class SolidForce(Diagnostic):
+    """Force (N) and moment (N m) of the water and the bodies (logs) on a solid, named at build time.
+
+    Args:
+        solid: a named solid's name (str): its particle ids ``sim.solids[name]`` = (id_lo, id_hi)
+            are looked up at the first sample (ValueError naming the known solids if it is not
+            there); or an explicit ``(id_lo, id_hi)`` of particle ids (the solid is the particles
+            with ids in [id_lo, id_hi)).
+        name: the series name; default ``force_<solid>`` for a named solid, ``force_<lo>_<hi>``
+            for an id range.
+        slope_angle (rad): the bed angle of a channel frame (x down the slope, z normal to the
+            bed): the results are rotated back to world axes; 0: plain x, y, z.
+        moment_about (m): the moment's reference point, in the model (channel) frame.
+        parts: whether :meth:`series` includes the water's and the bodies' parts.
+
+    Series (all [3] in world axes: horizontal downstream, across, vertical up; instantaneous, at
+    the sample time, from the pair forces of kernels/deck_force.py: the water's pressure-gradient
+    pair forces and the bodies' normal contact forces, friction and viscosity left out):
+
+        ``{name}`` (N): F = F_water + F_logs, the force on the solid.
+        ``{name}_moment`` (N m): M = sum over pair forces F_ij on solid particle j of
+            (x_j - moment_about) x F_ij, water and bodies.
+        ``{name}_water``, ``{name}_logs`` (N): the two parts of F.
+
+    One kernel pass per sample time is shared by all of them. The object is itself the force
+    series; a scene adds all of them with ``builder.add_diagnostic(*force.series())`` (``series()``
+    is ``[self, moment] + [water, logs]`` with parts, as ``diagnostics()``; add_diagnostic does
+    not expand an object that has ``sample``).
+    """
+
+    units = "N"
+
+    def __init__(self, solid, name=None, slope_angle=0.0, moment_about=(0.0, 0.0, 0.0), parts=True):
+        if isinstance(solid, str):
+            if not solid:
+                raise ValueError("SolidForce: solid = '': give a solid's name or (id_lo, id_hi)")
+            label = solid
+        else:
+            try:
+                lo, hi = (int(v) for v in solid)
+            except (TypeError, ValueError):
+                raise ValueError(f"SolidForce: solid = {solid!r}: give a solid's name (str) or (id_lo, id_hi) particle ids") from None
+            if not 0 <= lo <= hi:
+                raise ValueError(f"SolidForce: solid ids ({lo}, {hi}): allowed 0 <= id_lo <= id_hi")
+            solid, label = (lo, hi), f"{lo}_{hi}"
+        ref = np.asarray(moment_about, np.float64)
+        if ref.shape != (3,) or not np.all(np.isfinite(ref)):
+            raise ValueError(f"SolidForce: moment_about = {moment_about!r} must be three finite numbers (m)")
+        if not math.isfinite(float(slope_angle)):
+            raise ValueError(f"SolidForce: slope_angle = {slope_angle!r} must be finite (rad)")
+        self.name = str(name) if name is not None else f"force_{label}"
+        self._base = self.name  # the companions' prefix
+        if not self.name:
+            raise ValueError("SolidForce: name = '': give a series name")
+        self.solid = solid
+        self.slope_angle = float(slope_angle)
+        self.moment_about = tuple(ref.tolist())
+        self.with_parts = bool(parts)
+        c, s = math.cos(slope_angle), math.sin(slope_angle)
+        self.e_h = np.array([c, 0.0, s])  # world horizontal, downstream, in channel coordinates
+        self.e_v = np.array([-s, 0.0, c])  # world up
+        self._pass = _SolidForcePass(solid, self.moment_about)
+        what = {"solid": solid} if isinstance(solid, str) else {"particle_ids": np.array(solid)}
+        self.attrs = dict(what, axes="world: horizontal downstream, across, vertical up", instantaneous=1,
+                          method="pair forces of the solid's particles on water (pressure gradient) and bodies (contact, no friction)")
+        self._series = None
+
+    @property
+    def ids(self):
+        """(id_lo, id_hi) of the solid's particles (None for a named solid before the first sample)."""
+        return self._pass.ids
+
+    def sample(self, sim):
+        last = self._pass.get(self, sim)
+        return self._world(last[0] + last[1])
 
     def _world(self, f):
         return np.array([f @ self.e_h, f[1], f @ self.e_v])
 
+    def _companions(self):
+        if self._series is None:
+            a = self.attrs
+            self._series = {
+                "moment": _SolidForceSeries(self, f"{self._base}_moment", "N m", (2, 3),
+                                            dict(a, moment_about=np.array(self.moment_about), moment_about_frame="model (channel) frame")),
+                "water": _SolidForceSeries(self, f"{self._base}_water", "N", (0,), dict(a)),
+                "logs": _SolidForceSeries(self, f"{self._base}_logs", "N", (1,), dict(a)),
+            }
+        return self._series
+
+    def diagnostics(self):
+        """[self (force, N), moment (N m), water part (N), logs part (N)]."""
+        c = self._companions()
+        return [self, c["moment"], c["water"], c["logs"]]
+
+    def series(self):
+        """The series a scene adds: ``builder.add_diagnostic(*force.series())``: [force, moment]
+        and, with ``parts``, [water part, logs part]."""
+        c = self._companions()
+        return [self, c["moment"]] + ([c["water"], c["logs"]] if self.with_parts else [])
+
+
+class DeckForce(SolidForce):
+    """Force of the water and the logs on the deck (N), [F_horizontal, F_y, F_vertical] in world
+    axes (the channel frame rotated back by the bed angle), from the pair forces of
+    kernels/deck_force.py at the sample time (instantaneous): a :class:`SolidForce` of the
+    particles with ids in [id_lo, id_hi), series ``deck_force``; ``part`` = "water" or "logs"
+    samples that part alone (series ``deck_force_water`` / ``deck_force_logs``), and
+    :meth:`parts` gives the two parts read from this object's pass."""
+
+    def __init__(self, id_lo, id_hi, slope_angle, part="total"):
+        if part not in ("total", "water", "logs"):
+            raise ValueError(f"DeckForce: part = {part!r}: choose total, water or logs")
+        super().__init__((id_lo, id_hi), name="deck_force", slope_angle=slope_angle)
+        self.id_lo, self.id_hi = int(id_lo), int(id_hi)
+        self.part = part
+        self.attrs = {"axes": "world: horizontal downstream, across, vertical up", "instantaneous": 1,
+                      "method": "pair forces of deck particles on water (pressure gradient) and logs (contact, no friction)"}
+        if part != "total":
+            self.name = f"deck_force_{part}"
+
+    def sample(self, sim):
+        if self.part == "total":
+            return super().sample(sim)
+        last = self._pass.get(self, sim)
+        return self._world(last[1 if self.part == "logs" else 0])
+
     def parts(self):
-        water, logs = DeckForce(self.id_lo, self.id_hi, 0.0, "water"), DeckForce(self.id_lo, self.id_hi, 0.0, "logs")
-        for p in (water, logs):
-            p.source, p.e_h, p.e_v = self, self.e_h, self.e_v
-        return [water, logs]
+        """[water part, logs part] (series ``deck_force_water``, ``deck_force_logs``, N)."""
+        c = self._companions()
+        return [c["water"], c["logs"]]
 
 
 class ParticleAccounting:

@@ -284,7 +284,11 @@ def launch_projected_area(model, count, x0, x1, y0, z0, d, ny, nz, x, cell_mark,
                                                              model.particle_kind, model.particle_body, x], [cell_mark, body_in_range], model.device)
 
 
-def launch_deck_force(model, grid, count, contact_params, mode, id_lo, id_hi, x, p, p_min, out):
+def launch_deck_force(model, grid, count, contact_params, mode, id_lo, id_hi, x, p, p_min, out, ref=(0.0, 0.0, 0.0)):
+    """Force and moment on the solid of particle ids [id_lo, id_hi) (kernels/deck_force.py): ``out``
+    [4] vec3 is zeroed, then gets the water's and the bodies' force (N) and their moments (N m)
+    about ``ref`` (m, model frame); an ``out`` of 2 entries gets the two forces only."""
     out.zero_()
     _launch(deck_force.deck_force, model.capacity, [grid.id, count, model.params, contact_params, int(mode), int(id_lo), int(id_hi), model.particle_kind,
-                                                     model.particle_id, model.particle_diameter, model.particle_volume, x, p, p_min], [out], model.device)
+                                                     model.particle_id, model.particle_diameter, model.particle_volume, x, p, p_min,
+                                                     wp.vec3(*(float(v) for v in ref))], [out], model.device)

@@ -1,12 +1,25 @@
-"""Force of the water and the logs on the bridge deck (N), from the pair forces of the step.
+"""Force (N) and moment (N m) of the water and the bodies (logs) on a solid, from the pair forces of the step.
 
-Water: the pressure-gradient pair force (eq. 2) of deck particle j on water particle i is
+The solid is the set of particles with ids in [id_lo, id_hi) (e.g. a bridge deck, a named solid).
+
+Water: the pressure-gradient pair force (eq. 2) of solid particle j on water particle i is
 F_ij = -(D0 / n0) P_ij V_j w_ij r_ij / |r_ij|^2 (r_ij = x_j - x_i, P_ij and w as the solver's
-pressure-gradient mode uses them, artificial viscosity left out), so the deck takes
-F_deck,water = -sum_i sum_{j in deck} F_ij.
-Logs: the contact pressure of a log particle i on deck particle j (:mod:`.contact`, normal part
-without damping, friction left out) gives F_deck,logs = sum p_c A e_ij, e_ij = (x_j - x_i)/r.
-Deck particles are those with ids in [id_lo, id_hi). out[0] = water, out[1] = logs.
+pressure-gradient mode uses them: mode 0 P_ij = p_j - p_hat_i, w = w(r, r_e,i) (eq. 7); mode 1
+P_ij = p_i + p_j; mode 2 P_ij = p_i + p_j, w = r_e,i / r and n0_grad for n0; artificial viscosity
+left out; dummy and small wall particles of the solid are in no gradient sum), so the solid takes
+
+    F_water = -sum_i sum_{j in solid} F_ij,
+    M_water = -sum_i sum_{j in solid} (x_j - ref) x F_ij       (about the point ref).
+
+Bodies: the contact pressure of a body particle i on solid particle j (:mod:`.contact`, normal part
+without damping, friction left out) gives the pair force G_ij = p_c(r, d_ij) A_ij e_ij on j
+(e_ij = (x_j - x_i) / r, A_ij = gamma d_ij^2), so
+
+    F_logs = sum_i sum_{j in solid, r < d_ij} G_ij,   M_logs = sum (x_j - ref) x G_ij.
+
+Each pair force acts at the solid particle's centre x_j. Outputs (summed with atomic adds, so
+``out`` must be zeroed first): out[0] = F_water, out[1] = F_logs, out[2] = M_water, out[3] =
+M_logs. An ``out`` of 2 entries gets the forces only (the moments are skipped).
 """
 
 import warp as wp
@@ -31,6 +44,7 @@ def deck_force(
     particle_x: wp.array(dtype=wp.vec3),
     particle_p: wp.array(dtype=float),
     particle_p_min: wp.array(dtype=float),
+    ref: wp.vec3,
     out: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
@@ -45,6 +59,8 @@ def deck_force(
     rei = params.re_ratio * di
     f_water = wp.vec3(0.0)
     f_logs = wp.vec3(0.0)
+    m_water = wp.vec3(0.0)
+    m_logs = wp.vec3(0.0)
     norm = params.n0
     if mode == 2:
         norm = params.n0_grad
@@ -56,7 +72,8 @@ def deck_force(
         if pid < id_lo or pid >= id_hi:
             continue
         kj = particle_kind[j]
-        rij = particle_x[j] - xi
+        xj = particle_x[j]
+        rij = xj - xi
         r = wp.length(rij)
         if r <= 0.0:
             continue
@@ -70,13 +87,22 @@ def deck_force(
                     pij = particle_p[i] + particle_p[j]
                 if mode == 2:
                     w = rei / r
-                f_water += (params.dim / norm * pij * particle_volume[j] * w / (r * r)) * rij
+                f = (params.dim / norm * pij * particle_volume[j] * w / (r * r)) * rij
+                f_water += f
+                m_water += wp.cross(xj - ref, f)
         else:
             dij = 0.5 * (di + particle_diameter[j])
             if r < dij:
                 area = contact_params.area_factor * dij * dij
-                f_logs += (contact_pressure(contact_params, r, dij) * area / r) * rij
+                f = (contact_pressure(contact_params, r, dij) * area / r) * rij
+                f_logs += f
+                m_logs += wp.cross(xj - ref, f)
+    moments = out.shape[0] >= 4
     if water:
         wp.atomic_add(out, 0, f_water)
+        if moments:
+            wp.atomic_add(out, 2, m_water)
     else:
         wp.atomic_add(out, 1, f_logs)
+        if moments:
+            wp.atomic_add(out, 3, m_logs)

@@ -1,0 +1,194 @@
+"""``bridge`` and ``bridge_small``: drift wood blocking a slab bridge (BRIEF sections 7-9).
+
+The scene in four modules: this one (parameters and the Scene classes), ``geometry`` (lengths on
+the lattice and the cell classification, from :class:`warpmps.geometry.Box` primitives),
+``physics`` (bed angle, gravity, inflow velocity), ``build`` (particles, logs, gauges, emitters)
+and ``fates`` (each log's fate).
+
+Geometry (Fig. 1 of the paper; every length a parameter, at prototype scale, multiplied by
+``scale`` when built). The model works in the channel frame: x downstream along the bed, y across
+(the channel spans 0 <= y < width), z normal to the bed; the slope enters through gravity,
+g = |g| (sin theta, 0, -cos theta), theta = atan(slope). "Horizontal" and "vertical" outputs are
+rotated back to world axes.
+
+- Channel: ``channel_length`` x ``width``, bed z = 0. Side walls ``upstream_wall_height`` high up to
+  ``road_start``; from there to the end the side walls stop at ``bank_height`` and roads (fixed
+  beds with the channel's slope, ``road_width`` wide, an outer parapet ``parapet_height`` high)
+  join their tops. The paper gives neither side-wall height nor road width: the deck underside
+  height (1.7 m) is taken for the bank, 1.0 m for the roads and parapets, 2.5 m for the upstream
+  walls (taller, so that water backing up from the jam stays in the channel).
+- Deck: a slab ``deck_thickness`` thick whose underside is ``deck_clearance`` above the bed, from
+  ``deck_x`` to ``deck_x + deck_length`` (the paper does not give the deck's length along the
+  stream: 1.0 m), across the channel and the roads. In the channel frame the deck is parallel to
+  the bed; a horizontal deck would rise 0.02 m over its 1.0 m, a fifth of d0, below the lattice.
+  Small wall particles (diameter ``small_ratio`` d0, contact only) sit at the centres of the
+  lattice squares of its upstream face, so that the logs' small root particles cannot slip
+  between the face's particles. ``piers`` > 0 adds that many piers (``pier_width`` wide) under the
+  deck, spread evenly across the channel (the paper's outlook).
+- Weir: ``weir_height`` high, ``weir_thickness`` long, at the downstream end. Past the end the
+  water falls freely and is removed (the outflow) once below ``outflow_drop`` under the bed, or
+  more than ``fall_length`` past the end. Water splashed out of the modelled region (over the
+  parapets, or back past the inflow) is removed and counted the same way.
+- Inflow: a soluble moving wall (kernels/inflow.py), ``buffer_layers`` lattice layers long,
+  filling the depth upstream of x = 0, moving at U = Fr sqrt(g cos(theta) h) (Fr = ``froude``,
+  h = ``depth``): q = U h per unit width (6.6 m^2/s at the defaults). The initial water fills the
+  channel to the weir at depth h and moves at U.
+- Logs (the paper's log, :class:`warpmps.bodies.LogParams`): released from x = ``feeder_x`` at
+  ``feeder_rate`` per second from ``feeder_start``, ``log_count`` in all, roots downstream, their
+  lowest particle ``feeder_gap`` above the still surface, the lateral position cycling through
+  the 4 points (2k+1) width / 8 that split the width equally; ``jitter_position`` (m, uniform in
+  x and y) and ``jitter_yaw`` (degrees, uniform) with ``seed`` perturb them. Release times and
+  poses are drawn when the scene is built, so the seed fixes them and a restart repeats them.
+  A log waits while another log is in its footprint (when the jam reaches back to the feeder),
+  and starts above the local water where the water has risen (kernels/feeder.py), so that it is
+  never released into another log or into the water.
+
+Heights (depth, bank, deck, weir) are rounded to the particle lattice (multiples of d0).
+
+``bridge_small`` is the same physics Froude-scaled by 0.4 (lengths x 0.4, velocities and times x
+sqrt 0.4, discharge per width x 0.4^1.5, feed rate / sqrt 0.4) at the same d0 = 0.1 m (so
+the flow is 6 particles deep instead of 15, the deck clearance one particle, and the log trunk
+2 x 2 particles), with a shorter channel (9 m prototype instead of 30: deck at 6 m, roads from
+3 m, feeder at 1 m, discharge measured at 0.5 m), 10 logs, and the feeder starting at 0.8 s (prototype; 0.51 s in the model) so that the
+inflow is seen alone first: it keeps Fr = 1.15 and the ratios of log size, clearance and depth (to the
+lattice's resolution). It is a CPU-sized check of the mechanism, not a prediction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ...bodies import LogParams
+from ...config import ConfigError, check_range
+from ...scene import Scene
+
+DESCRIPTION = "the paper's scene: logs in a steep stream (Fr 1.15) jam under a slab bridge (~250k particles, GPU)"
+DESCRIPTION_SMALL = "bridge scene Froude-scaled by 0.4, shortened, 10 logs (CPU-sized, a few minutes)"
+
+
+@dataclass(frozen=True)
+class Params(LogParams):
+    """Bridge scene at prototype scale (m, s); ``scale`` multiplies every length except d0."""
+
+    scale: float = 1.0
+    channel_length: float = 30.0
+    width: float = 3.0
+    slope: float = 0.02
+    depth: float = 1.5
+    froude: float = 1.15
+    buffer_layers: int = 4
+    road_start: float = 10.0
+    road_width: float = 1.0
+    bank_height: float = 1.7
+    parapet_height: float = 1.0
+    upstream_wall_height: float = 2.5
+    deck_x: float = 20.0
+    deck_length: float = 1.0
+    deck_thickness: float = 0.4
+    deck_clearance: float = 1.7
+    deck_small_particles: bool = True
+    piers: int = 0
+    pier_width: float = 0.3
+    weir_height: float = 0.2
+    weir_thickness: float = 0.3
+    outflow_drop: float = 0.5
+    fall_length: float = 1.5
+    feeder_x: float = 2.0
+    feeder_rate: float = 2.86
+    feeder_start: float = 0.0
+    log_count: int = 28
+    feeder_gap: float = 0.05
+    jitter_position: float = 0.0
+    jitter_yaw: float = 0.0
+    seed: int = 0
+    level_offset: float = 1.0
+    level_window: float = 0.4
+    downstream_offset: float = 0.3
+    discharge_x: float = 1.0
+    range_length: float = 2.0
+    capacity_factor: float = 1.5
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_range("scale", self.scale, 0.0, 10.0, lo_open=True)
+        check_range("channel_length", self.channel_length, 0.0, None, lo_open=True)
+        check_range("width", self.width, 0.0, None, lo_open=True)
+        check_range("slope", self.slope, 0.0, 0.5)
+        check_range("depth", self.depth, 0.0, None, lo_open=True)
+        check_range("froude", self.froude, 0.0, 5.0, lo_open=True)
+        check_range("buffer_layers", self.buffer_layers, 3, 20)
+        check_range("road_start", self.road_start, 0.0, self.channel_length)
+        check_range("road_width", self.road_width, 0.0, None)
+        check_range("bank_height", self.bank_height, self.depth, None)
+        check_range("parapet_height", self.parapet_height, 0.0, None)
+        check_range("upstream_wall_height", self.upstream_wall_height, self.depth, None)
+        check_range("deck_x", self.deck_x, self.feeder_x, self.channel_length - self.weir_thickness - self.deck_length)
+        check_range("deck_length", self.deck_length, 0.0, None, lo_open=True)
+        check_range("deck_thickness", self.deck_thickness, 0.0, None, lo_open=True)
+        check_range("deck_clearance", self.deck_clearance, self.depth, None, lo_open=True)
+        check_range("piers", self.piers, 0, 10)
+        check_range("pier_width", self.pier_width, 0.0, self.width, lo_open=True)
+        check_range("weir_height", self.weir_height, 0.0, self.depth)
+        check_range("weir_thickness", self.weir_thickness, 0.0, None, lo_open=True)
+        check_range("outflow_drop", self.outflow_drop, 0.0, None, lo_open=True)
+        check_range("fall_length", self.fall_length, 0.0, None, lo_open=True)
+        check_range("feeder_x", self.feeder_x, 0.0, self.channel_length)
+        check_range("feeder_rate", self.feeder_rate, 0.0, None, lo_open=True)
+        check_range("feeder_start", self.feeder_start, 0.0, None)
+        check_range("log_count", self.log_count, 0, 10000)
+        check_range("feeder_gap", self.feeder_gap, 0.0, None)
+        check_range("jitter_position", self.jitter_position, 0.0, None)
+        check_range("jitter_yaw", self.jitter_yaw, 0.0, 180.0)
+        check_range("level_offset", self.level_offset, 0.0, self.deck_x)
+        check_range("level_window", self.level_window, 0.0, None, lo_open=True)
+        check_range("downstream_offset", self.downstream_offset, 0.0, None)
+        check_range("discharge_x", self.discharge_x, 0.0, self.channel_length)
+        check_range("range_length", self.range_length, 0.0, self.deck_x, lo_open=True)
+        check_range("capacity_factor", self.capacity_factor, 1.0, 10.0)
+        if self.d0 > self.depth * self.scale / 3.0:
+            raise ConfigError(f"d0 = {self.d0!r} is too coarse for the scaled depth {self.depth * self.scale:g} m: allowed (0, depth * scale / 3]")
+
+
+SMALL_DEFAULTS = {"scale": 0.4, "channel_length": 9.0, "road_start": 3.0, "deck_x": 6.0, "log_count": 10, "feeder_start": 0.8,
+                  "feeder_x": 1.0, "discharge_x": 0.5}
+"""bridge_small: Froude-scaled by 0.4 and shortened (see the module docstring)."""
+
+SOLVER_DEFAULTS = {"gravity_ramp": 0.0}
+RUN_DEFAULTS = {"duration": 10.0, "output_interval": 0.05}
+RUN_DEFAULTS_SMALL = {"duration": 3.6, "output_interval": 0.05}
+
+
+
+from .build import build  # noqa: E402
+from .fates import FATES, log_fates  # noqa: E402,F401
+from .geometry import Geometry, classify  # noqa: E402,F401
+from .physics import _g_normal, inflow_velocity, reference_speed, slope_angle, solver_defaults_for  # noqa: E402,F401
+
+
+class Bridge(Scene):
+    name = "bridge"
+    description = DESCRIPTION
+    Params = Params
+    solver_defaults = SOLVER_DEFAULTS
+    run_defaults = RUN_DEFAULTS
+
+    def solver_defaults_for(self, p):
+        return solver_defaults_for(p)
+
+    def reference_speed(self, p, solver):
+        return reference_speed(p, solver)
+
+    def build(self, b, p, solver):
+        build(b, p, solver)
+
+
+class BridgeSmall(Bridge):
+    name = "bridge_small"
+    description = DESCRIPTION_SMALL
+    param_defaults = SMALL_DEFAULTS
+    run_defaults = RUN_DEFAULTS_SMALL
+
+
+BRIDGE = Bridge()
+BRIDGE_SMALL = BridgeSmall()
+
