@@ -59,7 +59,7 @@ class LogFeeder:
     released. A release waits while another body is in the log's footprint, and is lifted by
     how far the water there stands above ``surface_ref`` (m; None: never lifted)."""
 
-    def __init__(self, shape, release_time, release_q, release_v, surface_ref=None):
+    def __init__(self, shape, release_time, release_q, release_v, surface_ref=None, names=None):
         from .bodies import body_mass_properties
 
         self.shape = shape
@@ -84,6 +84,28 @@ class LogFeeder:
         order = np.argsort(self.release_time, kind="stable")
         if np.any(order != np.arange(len(order))):
             raise ValueError("release_time must be sorted (s): the feeder releases bodies in index order")
+
+        self.names = list(names) if names is not None else [f"log_{k:03d}" for k in range(len(self.release_time))]
+        if len(self.names) != len(self.release_time):
+            raise ValueError(f"names: {len(self.names)} given for {len(self.release_time)} bodies")
+
+    def register(self, builder):
+        """Add the feeder's bodies to the scene (no particles until released): they must be the
+        scene's first bodies, 0..K-1, which the feeder releases in order (SceneBuilder.add_emitter
+        calls this)."""
+        from .bodies import body_mass_properties
+
+        if builder.bodies:
+            raise ValueError(f"add the LogFeeder before any other body: it releases bodies 0..{len(self.names) - 1} in order, "
+                             f"and the scene has {len(builder.bodies)} already")
+        mass, com, inv_inertia, _ = body_mass_properties(self.shape)
+        volume = float(np.sum(self.shape.diameters**3))
+        for k, name in enumerate(self.names):
+            builder.bodies.append({"mass": mass, "inv_inertia": inv_inertia, "q": self.release_q[k].astype(np.float64),
+                                   "v": self.release_v[k].astype(np.float64), "w": np.zeros(3), "L": np.zeros(3), "name": name,
+                                   "volume": volume})
+        if builder.body_shapes is None:
+            builder.body_shapes = [(self.rest.astype(np.float64), self.diameters.astype(np.float64))] * len(self.names)
 
     @property
     def particles_per_body(self):

@@ -37,6 +37,12 @@ def write_checkpoint(sim, group):
     for name in CLOCK + BODY_STATE:
         group.create_dataset(name, data=getattr(s, name).numpy())
     group.create_dataset("speed_max", data=solver.speed_max.numpy())
+    nbr = solver.neighbors
+    if nbr.use:  # the lazy list's build positions: a restart rebuilds the same list, so the run continues bit for bit
+        ng = group.create_group("neighbor_list")
+        ng.create_dataset("x_ref", data=nbr.x_ref.numpy(), compression="gzip", compression_opts=1)
+        for name in ("ok", "stale", "fallbacks", "builds"):
+            ng.create_dataset(name, data=getattr(nbr, name).numpy())
     group.attrs["steps_since_reorder"] = solver._steps_since_reorder
     group.attrs["reorders"] = solver.reorders
     group.attrs["wall_time_s"] = sim.wall_time
@@ -85,6 +91,20 @@ def read_checkpoint(sim, f):
     for name in PARTICLE_STATE + CLOCK + BODY_STATE:
         _set(getattr(s, name), g[name][...])
     _set(solver.speed_max, g["speed_max"][...])
+    nbr = solver.neighbors
+    if nbr.use and "neighbor_list" in g:
+        from .. import ops
+
+        ng = g["neighbor_list"]
+        n = int(g["particle_count"][0])
+        xr = g["particle_x"][...].copy()
+        xr[:n] = ng["x_ref"][:n]
+        x_ref = wp.array(xr, dtype=wp.vec3, device=m.device)
+        solver.grid.build(x_ref, solver.cell_size)
+        nbr.stale.fill_(1)
+        ops.launch_build_neighbor_list(m, solver.grid, s.particle_count, x_ref, nbr)  # the list as it was built, on its build positions
+        for name in ("ok", "stale", "fallbacks", "builds"):
+            _set(getattr(nbr, name), ng[name][...])
     solver._steps_since_reorder = int(g.attrs["steps_since_reorder"])
     solver.reorders = int(g.attrs["reorders"])
     sim.wall_time = float(g.attrs["wall_time_s"])

@@ -65,9 +65,7 @@ def build(b, p: Params, solver):
         times.append(t)
         poses.append(np.concatenate([c, q]))
         vels.append((U, 0.0, 0.0))
-        b.bodies.append({"mass": mass, "inv_inertia": inv_inertia, "q": np.concatenate([c, q]), "v": np.array([U, 0.0, 0.0]),
-                         "w": np.zeros(3), "L": np.zeros(3), "name": f"log_{k:03d}", "volume": float(np.sum(shape.diameters**3))})
-    feeder = LogFeeder(shape, times, poses, vels, surface_ref=g.h) if p.log_count else None
+    feeder = LogFeeder(shape, times, poses, vels, surface_ref=g.h, names=[f"log_{k:03d}" for k in range(p.log_count)]) if p.log_count else None
 
     n_initial = b.count
     inflow_per_s = g.W * g.h * U / d**3
