@@ -18,7 +18,7 @@ def log_fates(sim, g: Geometry, U, log_length, scale=1.0, window=0.5):
     half a d0); held at the bridge (centre of mass within a log length plus 1 m (x scale) of the
     deck face, and its mean speed over the last ``window`` seconds (x sqrt scale) of samples below
     0.3 U); in the channel upstream (the rest)."""
-    from ..state import COUNTERS
+    from ...state import COUNTERS
 
     released = int(sim.state.counters.numpy()[COUNTERS["logs_released"]])
     st = sim.body_state()
