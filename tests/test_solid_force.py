@@ -34,6 +34,7 @@ from warpmps import ops
 from warpmps.builder import SceneBuilder
 from warpmps.config import SolverConfig
 from warpmps.diagnostics import Blockage, DeckForce, LogsNearDeck, SolidForce
+from warpmps.model import KIND_NAMES
 from warpmps.solver import contact_params
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
@@ -147,8 +148,6 @@ def kernel_case(device, mode):
     model.particle_id.assign(ids.astype(np.int32))
     # inactive slots inside the cloud: 2 solid walls, a water and a rigid particle, huge pressures
     kind = model.particle_kind.numpy()
-    from warpmps.model import KIND_NAMES
-
     kind[n:] = [KIND_NAMES["wall"], KIND_NAMES["wall"], KIND_NAMES["fluid"], KIND_NAMES["rigid"]]
     model.particle_kind.assign(kind)
     xs = state.particle_x.numpy()
