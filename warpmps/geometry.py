@@ -226,7 +226,7 @@ class Channel(Shape):
         """Ground height z(y) (m) of the section, level beyond its ends."""
         return np.interp(y, self.section[:, 0], self.section[:, 1])
 
-    def bounds(self, d=None):
+    def bounds(self):
         below = self.depth_below if self.depth_below is not None else 0.0
         lo = np.array([self.x0, self.section[0, 0] - self.overbank, self.section[:, 1].min() - below])
         hi = np.array([self.x0 + self.length, self.section[-1, 0] + self.overbank, self.section[:, 1].max()])
@@ -276,12 +276,12 @@ def pier(center, width, length, base, top, shape="round", name="pier"):
         poly = [(-0.5 * L, -0.5 * w), (0.5 * L, -0.5 * w), (0.5 * L, 0.5 * w), (-0.5 * L, 0.5 * w)]
     elif shape == "round":
         r, half = 0.5 * w, 0.5 * L - 0.5 * w
+        if half <= 0:
+            return Cylinder((cx, cy, 0.5 * (base + top)), r, top - base, axis="z", name=name)
         n = 48
         right = [(half + r * math.cos(a), r * math.sin(a)) for a in np.linspace(-math.pi / 2, math.pi / 2, n)]
         left = [(-half + r * math.cos(a), r * math.sin(a)) for a in np.linspace(math.pi / 2, 3 * math.pi / 2, n)]
         poly = right + left
-        if half <= 0:
-            return Cylinder((cx, cy, 0.5 * (base + top)), r, top - base, axis="z", name=name)
     elif shape == "cutwater":
         nose = 0.5 * w
         half = 0.5 * L - nose

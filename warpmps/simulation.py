@@ -187,10 +187,18 @@ class Simulation:
                 if user_cb is not None:
                     user_cb(sim)
         try:
-            return self._run(t_start, t_end, interval, progress, raise_on_trip, on_output)
-        finally:
+            result = self._run(t_start, t_end, interval, progress, raise_on_trip, on_output)
+        except GuardTrip:
             if outputs is not None:
-                outputs.close(self)
+                outputs.close(self)  # the samples up to the last good state
+            raise
+        except BaseException:
+            if outputs is not None:
+                outputs.close(self, write=False)  # a failed write or an interrupt: the last checkpoint stands
+            raise
+        if outputs is not None:
+            outputs.close(self)
+        return result
 
     def _run(self, t_start, t_end, interval, progress, raise_on_trip, on_output):
         bar = ProgressBar(t_end, label=self.case.name, start=t_start, enabled=progress)

@@ -38,7 +38,7 @@ def write_checkpoint(sim, group):
         group.create_dataset(name, data=getattr(s, name).numpy())
     group.create_dataset("speed_max", data=solver.speed_max.numpy())
     nbr = solver.neighbors
-    if nbr.use:  # the lazy list's build positions: a restart rebuilds the same list, so the run continues bit for bit
+    if nbr.use and solver.lazy_neighbors:  # the lazy list's build positions: a restart rebuilds the same list, so the run continues bit for bit
         ng = group.create_group("neighbor_list")
         ng.create_dataset("x_ref", data=nbr.x_ref.numpy(), compression="gzip", compression_opts=1)
         for name in ("ok", "stale", "fallbacks", "builds"):

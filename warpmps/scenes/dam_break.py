@@ -75,11 +75,8 @@ class DamBreak(Scene):
     solver_defaults = SOLVER_DEFAULTS
     run_defaults = RUN_DEFAULTS
 
-    def reference_speed(self, p, solver):
-        return reference_speed(p, solver)
-
-    def build(self, b, p, solver):
-        build(b, p, solver)
+    reference_speed = staticmethod(reference_speed)  # (params, solver) -> m/s
+    build = staticmethod(build)  # (builder, params, solver)
 
 
 class DamBreak3D(DamBreak):

@@ -97,14 +97,9 @@ class FrictionSlide(Scene):
     solver_defaults = SOLVER_DEFAULTS
     run_defaults = RUN_DEFAULTS
 
-    def solver_defaults_for(self, p):
-        return solver_defaults_for(p)
-
-    def reference_speed(self, p, solver):
-        return reference_speed(p, solver)
-
-    def build(self, b, p, solver):
-        build(b, p, solver)
+    solver_defaults_for = staticmethod(solver_defaults_for)  # params -> solver values
+    reference_speed = staticmethod(reference_speed)  # (params, solver) -> m/s
+    build = staticmethod(build)  # (builder, params, solver)
 
 
 FRICTION_SLIDE = FrictionSlide()
