@@ -15,20 +15,6 @@ from .model import KIND_NAMES, Model
 from .state import State
 
 
-def _dilate1(mask):
-    """Chebyshev dilation of a boolean 3D array by one cell (26 neighbours)."""
-    out = mask.copy()
-    for axis in range(3):
-        m = out.copy()
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[axis], hi[axis] = slice(1, None), slice(None, -1)
-        m[tuple(lo)] |= out[tuple(hi)]
-        m[tuple(hi)] |= out[tuple(lo)]
-        out = m
-    return out
-
-
 class SceneBuilder:
     """Collects a scene: particles (directly, or from solids, fluid regions and bodies), the
     emitters and diagnostics of its step, root attributes for the run file and the bodies' fates.
@@ -219,8 +205,6 @@ class SceneBuilder:
         (default: the shape's name) in ``solids``, for force diagnostics. A shape that holds no
         lattice cell, or a mesh filled to less than half its volume, is refused as too thin for
         the lattice."""
-        from . import geometry
-
         if self._built:
             raise ValueError("add_solid after build_solids: add every solid before the solids are filled")
         if not hasattr(shape, "inside") or not hasattr(shape, "bounds"):
@@ -253,6 +237,8 @@ class SceneBuilder:
     def build_solids(self):
         """Fill the solids and fluid regions added so far (finalize does it if not done); after
         this, ``solids`` holds every named solid's id range and ``count`` includes them."""
+        from . import geometry
+
         if self._built:
             return
         self._built = True
@@ -300,7 +286,7 @@ class SceneBuilder:
         dist = np.full(shape3, np.iinfo(np.int32).max, np.int32)
         reach = open_.copy()
         for k in range(1, pad):
-            reach = _dilate1(reach)
+            reach = geometry.dilate(reach, 1)
             newly = reach & solid & (dist == np.iinfo(np.int32).max)
             dist[newly] = k
         dist = dist.ravel()

@@ -31,6 +31,22 @@ import math
 import numpy as np
 
 
+def dilate(mask, times=1):
+    """Chebyshev dilation of a boolean 3D array by ``times`` cells (26 neighbours a step): the
+    cells within that many lattice steps of a True cell, counted as the largest axis offset."""
+    out = np.asarray(mask, bool).copy()
+    for _ in range(times):
+        for axis in range(3):
+            m = out.copy()
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[axis], hi[axis] = slice(1, None), slice(None, -1)
+            m[tuple(lo)] |= out[tuple(hi)]
+            m[tuple(hi)] |= out[tuple(lo)]
+            out = m
+    return out
+
+
 def _vec3(v, name):
     a = np.asarray(v, np.float64).reshape(-1)
     if a.shape != (3,) or not np.all(np.isfinite(a)):

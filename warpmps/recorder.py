@@ -71,17 +71,11 @@ class Recorder:
 
     def __init__(self, out="out", name=None, usd=True, fps=None, usd_kinds=("fluid",), usd_fields=("pressure",), frames=False,
                  checkpoint_interval=None):
-        from .io.usd import FIELDS
-        from .model import KIND_NAMES
+        from .io.usd import check_options
 
         usd_kinds = (usd_kinds,) if isinstance(usd_kinds, str) else tuple(usd_kinds)
         usd_fields = (usd_fields,) if isinstance(usd_fields, str) else tuple(usd_fields)
-        for k in usd_kinds:
-            if k not in KIND_NAMES:
-                raise ConfigError(f"usd_kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
-        for k in usd_fields:
-            if k not in FIELDS:
-                raise ConfigError(f"usd_fields: {k!r} is not exportable; allowed: {', '.join(FIELDS)} or none")
+        check_options(usd_kinds, usd_fields, "usd_kinds", "usd_fields")
         if checkpoint_interval is not None and not (isinstance(checkpoint_interval, (int, float)) and math.isfinite(checkpoint_interval)
                                                     and checkpoint_interval > 0):
             raise ConfigError(f"checkpoint_interval = {checkpoint_interval!r} must be > 0 (s)")

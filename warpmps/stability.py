@@ -34,7 +34,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import time as _time
 from dataclasses import dataclass
 
 import numpy as np

@@ -40,6 +40,19 @@ def _pxr():
 FIELDS = {"pressure": ("particle_p", "Pa"), "number_density": ("particle_n", "1")}
 
 
+def check_options(kinds, fields, kinds_label="kinds", fields_label="fields"):
+    """Refuse particle kinds or per-particle fields that cannot be exported (ConfigError naming the
+    option and the allowed values)."""
+    from ..config import ConfigError
+
+    for k in kinds:
+        if k not in KIND_NAMES:
+            raise ConfigError(f"{kinds_label}: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
+    for fld in fields:
+        if fld not in FIELDS:
+            raise ConfigError(f"{fields_label}: {fld!r} is not exportable; allowed: {', '.join(FIELDS)} or none")
+
+
 class UsdWriter:
     """Writes one frame at a time. Args: path (``.usdc`` or ``.usda``), fps (frames per second),
     kinds (particle kinds shown as water points), fields (primvars: ``pressure``,
@@ -48,12 +61,7 @@ class UsdWriter:
     def __init__(self, path, fps, kinds=("fluid",), fields=("pressure",)):
         if not (isinstance(fps, (int, float)) and fps > 0):
             raise ValueError(f"fps = {fps!r} must be > 0")
-        for k in kinds:
-            if k not in KIND_NAMES:
-                raise ValueError(f"kinds: {k!r} is not a particle kind; choose from {', '.join(KIND_NAMES)}")
-        for fld in fields:
-            if fld not in FIELDS:
-                raise ValueError(f"fields: {fld!r} is not exportable; choose from {', '.join(FIELDS)}")
+        check_options(kinds, fields)
         self.path = os.fspath(path)
         self.fps = float(fps)
         self.kinds = tuple(kinds)

@@ -11,16 +11,17 @@ from ...bodies import LogParams, body_mass_properties, log_shape, quat_from_axis
 from ...diagnostics import ChannelLevel, DeckForce, Froude, LogsNearDeck, ParticleAccounting, SectionDischarge
 from ...emitters import Inflow, LogFeeder, Outflow
 from .fates import log_fates
-from .geometry import Geometry, _dilate, classify
+from ...geometry import dilate
+from .geometry import Geometry, classify
 from .physics import _g_normal, inflow_velocity, slope_angle
 
-def build(b, p: Params, solver):
+def build(b, p, solver):
     g = Geometry(p)
     d = g.d
     (xs, ys, zs), klass = classify(g, p)
     X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
     open_ = klass == 1
-    near = [None] + [_dilate(open_, k) for k in (1, 2, 3)]
+    near = [None] + [dilate(open_, k) for k in (1, 2, 3)]
     solid = klass >= 2
     U = inflow_velocity(p, solver)
 

@@ -15,7 +15,7 @@ def _lattice_height(value, d):
 class Geometry:
     """The scene's lengths at model scale (m), on the lattice where needed."""
 
-    def __init__(self, p: Params):
+    def __init__(self, p):
         s, d = p.scale, p.d0
         self.d = d
         self.L = round(p.channel_length * s / d) * d
@@ -45,24 +45,7 @@ class Geometry:
                               f"{(self.L - self.weir_t - self.deck_len) / s:g} m")
 
 
-def _dilate(mask, times):
-    """Chebyshev dilation of a boolean 3D array by `times` cells."""
-    out = mask.copy()
-    for _ in range(times):
-        m = out.copy()
-        for axis in range(3):
-            a = m.copy()
-            sl_lo = [slice(None)] * 3
-            sl_hi = [slice(None)] * 3
-            sl_lo[axis], sl_hi[axis] = slice(1, None), slice(None, -1)
-            a[tuple(sl_lo)] |= m[tuple(sl_hi)]
-            a[tuple(sl_hi)] |= m[tuple(sl_lo)]
-            m = a
-        out = m
-    return out
-
-
-def classify(g: Geometry, p: Params):
+def classify(g: Geometry, p):
     """Cell centres of the lattice and their class: 0 void, 1 open (water may go), 2 solid, 3 deck
     (solid); plus the channel mask. Returns (centres per axis, klass)."""
     d = g.d

@@ -6,11 +6,11 @@ import math
 
 from .geometry import _lattice_height
 
-def slope_angle(p: Params) -> float:
+def slope_angle(p) -> float:
     return math.atan(p.slope)
 
 
-def solver_defaults_for(p: Params) -> dict:
+def solver_defaults_for(p) -> dict:
     """Gravity tilted by the bed angle (the model is in the channel frame), unless the user sets it."""
     th = slope_angle(p)
     return {"gravity": (9.81 * math.sin(th), 0.0, -9.81 * math.cos(th))}
@@ -20,13 +20,13 @@ def _g_normal(solver):
     return -float(solver.gravity[2])
 
 
-def inflow_velocity(p: Params, solver) -> float:
+def inflow_velocity(p, solver) -> float:
     """U = Fr sqrt(g_n h) with the lattice depth h (m/s)."""
     h = _lattice_height(p.depth * p.scale, p.d0)
     return p.froude * math.sqrt(max(_g_normal(solver), 1e-9) * h)
 
 
-def reference_speed(p: Params, solver) -> float:
+def reference_speed(p, solver) -> float:
     """The inflow velocity (c = 10 U: the water's Mach number stays near 0.1)."""
     return inflow_velocity(p, solver)
 
