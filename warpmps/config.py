@@ -7,8 +7,10 @@ the CLI build and run. Every value is in SI units.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import threading
 import types
 import math
 import typing
@@ -23,26 +25,50 @@ class ConfigError(ValueError):
     """A configuration value is invalid; the message names the parameter and the allowed range."""
 
 
+_RECORDED = threading.local()
+
+
+@contextlib.contextmanager
+def recording_checks():
+    """Record the ranges and choices that check_range / check_choice enforce while inside:
+    yields {name: [allowed text, ...]} (how :func:`warpmps.parameters` lists allowed ranges)."""
+    outer = getattr(_RECORDED, "checks", None)
+    _RECORDED.checks = {}
+    try:
+        yield _RECORDED.checks
+    finally:
+        _RECORDED.checks = outer
+
+
+def _record(name, text):
+    checks = getattr(_RECORDED, "checks", None)
+    if checks is not None:
+        checks.setdefault(name, []).append(text)
+
+
+def range_text(lo=None, hi=None, lo_open=False, hi_open=False) -> str:
+    """The interval as text: ``(0, 1]``, ``[2, inf)``."""
+    left = "(" if lo_open or lo is None else "["
+    right = ")" if hi_open or hi is None else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    return f"{left}{lo_s}, {hi_s}{right}"
+
+
 def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
     """Raise ConfigError unless lo (<|<=) value (<|<=) hi, naming the parameter and the range."""
+    _record(name, range_text(lo, hi, lo_open, hi_open))
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ConfigError(f"{name} = {value!r} must be a finite number")
     bad = (lo is not None and (value <= lo if lo_open else value < lo)) or (
         hi is not None and (value >= hi if hi_open else value > hi)
     )
     if bad:
-        left = "(" if lo_open else "["
-        right = ")" if hi_open else "]"
-        lo_s = "-inf" if lo is None else f"{lo:g}"
-        hi_s = "inf" if hi is None else f"{hi:g}"
-        if lo is None:
-            left = "("
-        if hi is None:
-            right = ")"
-        raise ConfigError(f"{name} = {value!r} is out of range: allowed {left}{lo_s}, {hi_s}{right}")
+        raise ConfigError(f"{name} = {value!r} is out of range: allowed {range_text(lo, hi, lo_open, hi_open)}")
 
 
 def check_choice(name, value, choices):
+    _record(name, ", ".join(map(repr, choices)))
     if value not in choices:
         raise ConfigError(f"{name} = {value!r} is not allowed: choose one of {', '.join(map(repr, choices))}")
 

@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass
 
 from ..config import check_range
-from ..diagnostics import FluidMotion, FrontPosition
 from ..scene import Scene
 
 DESCRIPTION = "quasi-2D dam break (column a x 2a, tank 4a); surge front vs Martin & Moyce"
@@ -57,6 +56,7 @@ def reference_speed(p: Params, solver) -> float:
 
 
 def build(b, p: Params, solver):
+    from ..diagnostics import FluidMotion, FrontPosition
     d = p.d0
     na = max(1, round(p.column_width / d))
     a = na * d

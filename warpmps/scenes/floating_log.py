@@ -21,7 +21,6 @@ import numpy as np
 from ..bodies import LogParams, log_params_of, log_shape
 from ..scene import Scene
 from ..config import check_range
-from ..diagnostics import FluidMotion, SubmergedFraction
 
 DESCRIPTION = "one log (specific gravity 0.7) released in still water; submerged fraction vs Archimedes"
 
@@ -55,6 +54,7 @@ def reference_speed(p: Params, solver) -> float:
 
 
 def build(b, p: Params, solver):
+    from ..diagnostics import FluidMotion, SubmergedFraction
     d = p.d0
     shape = log_shape(log_params_of(p), solver.rho0)
     lo, hi = shape.points.min(0) - 0.5 * d, shape.points.max(0) + 0.5 * d

@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass
 
 from ..config import check_range
-from ..diagnostics import FluidMotion, ProbePressure, WaterLevel
 from ..scene import Scene
 
 DESCRIPTION = "water at rest in a tank; probe pressure vs rho g h, free-surface height"
@@ -58,6 +57,7 @@ def reference_speed(p: Params, solver) -> float:
 
 
 def build(b, p: Params, solver):
+    from ..diagnostics import FluidMotion, ProbePressure, WaterLevel
     d = p.d0
     nx, ny, nz = (max(1, round(v / d)) for v in (p.length, p.width, p.depth))
     lx, ly, h = nx * d, ny * d, nz * d

@@ -19,7 +19,6 @@ import numpy as np
 from ..bodies import LogParams, log_params_of, log_shape, quat_from_axis_angle, quat_mul, quat_to_matrix
 from ..scene import Scene
 from ..config import check_choice, check_range
-from ..diagnostics import FluidMotion
 
 DESCRIPTION = "logs dropped crosswise onto one another and onto a floor, in air or water; no pass-through"
 
@@ -59,6 +58,7 @@ def reference_speed(p: Params, solver) -> float:
 
 
 def build(b, p: Params, solver):
+    from ..diagnostics import FluidMotion
     d = p.d0
     shape = log_shape(log_params_of(p), solver.rho0)
     com = (shape.diameters[:, None] ** 3 * shape.points).sum(0) / np.sum(shape.diameters**3)

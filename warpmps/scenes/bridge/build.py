@@ -8,14 +8,14 @@ import math
 import numpy as np
 
 from ...bodies import LogParams, body_mass_properties, log_shape, quat_from_axis_angle, quat_to_matrix
-from ...diagnostics import ChannelLevel, DeckForce, Froude, LogsNearDeck, ParticleAccounting, SectionDischarge
-from ...emitters import Inflow, LogFeeder, Outflow
 from .fates import log_fates
 from ...geometry import dilate
 from .geometry import Geometry, classify
 from .physics import _g_normal, inflow_velocity, slope_angle
 
 def build(b, p, solver):
+    from ...diagnostics import ChannelLevel, DeckForce, Froude, LogsNearDeck, ParticleAccounting, SectionDischarge  # Warp: imported when built
+    from ...emitters import Inflow, LogFeeder, Outflow
     g = Geometry(p)
     d = g.d
     (xs, ys, zs), klass = classify(g, p)
