@@ -130,7 +130,27 @@ def line_shape(count, d, density, direction=(1.0, 0.0, 0.0)):
 
 @dataclass(frozen=True)
 class LogParams:
-    """The drift-wood log (BRIEF section 8); lengths in m, with the paper's values as defaults."""
+    """The drift-wood log (BRIEF section 8); lengths in m, with the paper's values as defaults.
+
+    The log lies along +x, its trunk from x = 0 to ``trunk_length`` and its roots beyond (see the
+    module docstring and :func:`log_shape`).
+
+    Attributes:
+        d0 [m]: particle diameter of the log, the spacing of its lattice.
+        trunk_length [m]: length of the trunk along its axis. It is rounded to whole cross-sections
+            spaced d0.
+        trunk_diameter [m]: diameter of the trunk. Each cross-section holds the square-lattice
+            points (spacing d0) whose centres lie within trunk_diameter / 2.
+        root_length [m]: length of each root, measured along the log's axis; 0: no roots.
+        roots: number of roots, spread evenly around the axis. The paper does not state it; with
+            4 they lie in the diagonal directions, where the cross-section has no corner particles.
+        root_spread: outward spread of a root per length along the axis. The default 1/3 is one
+            across for three along, from a start radius of one d0 off the axis.
+        small_ratio: diameter of the small root particles over d0. They sit at the midpoints
+            between consecutive particles of each root row, so that no particle of another log
+            fits between root particles.
+        specific_gravity: density of the log's particles over the water density rho0.
+    """
 
     d0: float = 0.1
     trunk_length: float = 1.8

@@ -37,6 +37,9 @@ class SceneBuilder:
         self.d0 = float(d0)
         self.rho0 = float(rho0)
         self.device = device
+        from . import runtime
+
+        runtime.init()  # quiet unless WARPMPS_VERBOSE
         self._x, self._v, self._kind, self._d, self._rho, self._body = [], [], [], [], [], []
         self._rest = []
         self.bodies = []  # per body: dict(mass, inv_inertia, q, v, w, name)

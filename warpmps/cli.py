@@ -24,9 +24,13 @@ from .config import ConfigError
 
 def _parser():
     p = argparse.ArgumentParser(prog="warpmps", description="3D MPS simulation of water and drift wood on NVIDIA Warp")
+    p.add_argument("--verbose", action="store_true", help="show Warp's own output (banner, module loads, CUDA warnings); also WARPMPS_VERBOSE=1")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS, help="show Warp's own output (also WARPMPS_VERBOSE=1)")
     sub = p.add_subparsers(dest="command", required=True)
-    sub.add_parser("cases", help="list the built-in cases")
-    r = sub.add_parser("run", help="run a case and write DIR/CASE.h5")
+    c = sub.add_parser("cases", help="list the built-in cases, or every parameter of one", parents=[common])
+    c.add_argument("case", nargs="?", default=None, help="a case or a scene file (.py): list its parameters with type, default, unit, range")
+    r = sub.add_parser("run", help="run a case and write DIR/CASE.h5", parents=[common])
     r.add_argument("case", nargs="?", default=None,
                    help=f"a built-in case or a scene file (path/to/scene.py) (default: {scenes.DEFAULT_CASE}, or the case of --restart)")
     r.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
@@ -34,7 +38,7 @@ def _parser():
     r.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the case's)")
     r.add_argument("--d0", type=float, default=None, help="particle diameter in metres (default: the case's)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a scene or solver parameter (repeatable)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true", help="print nothing but the closing line (or an error)")
     r.add_argument("--no-usd", action="store_true", help="do not write DIR/CASE.usdc")
     r.add_argument("--fps", type=float, default=None, help="USD frame rate (default: the largest rate <= 50 that the output interval divides)")
     r.add_argument("--usd-kinds", default="fluid", metavar="K1,K2", help="particle kinds shown as USD water points (default: fluid)")
@@ -46,14 +50,14 @@ def _parser():
                    help="--restart of a scene file changed since the run: continue with the source stored in the run file, or the edited file")
     r.add_argument("--checkpoint-interval", type=float, default=None, metavar="S",
                    help="rewrite DIR/CASE.h5 with a checkpoint every S simulated seconds (default: a tenth of the duration)")
-    e = sub.add_parser("export-usd", help="turn the particle frames of a run into USD")
+    e = sub.add_parser("export-usd", help="turn the particle frames of a run into USD", parents=[common])
     e.add_argument("run", help="a run file CASE.h5 written with --frames")
     e.add_argument("--out", default=None, help="the USD file (default: beside the run file, CASE.usdc)")
     e.add_argument("--fps", type=float, default=None, help="frame rate (default: from the frame times)")
     e.add_argument("--usd-kinds", default="fluid", metavar="K1,K2", help="particle kinds shown as water points (default: fluid)")
     from .study import add_parser as add_study_parser
 
-    add_study_parser(sub)  # warpmps study error-vs-runtime CASE --d0 A,B,C ... | warpmps study stability ...
+    add_study_parser(sub, parents=[common])  # warpmps study error-vs-runtime CASE --d0 A,B,C ... | warpmps study stability ...
     return p
 
 
@@ -115,6 +119,24 @@ def export_usd(args):
     return 0
 
 
+def list_cases(case=None):
+    """``warpmps cases``: the cases; ``warpmps cases CASE``: every parameter of CASE."""
+    if case is None:
+        width = max(len(n) for n in scenes.CASES)
+        for name, spec in scenes.CASES.items():
+            mark = "  (default)" if name == scenes.DEFAULT_CASE else ""
+            print(f"{name:{width}s}  {spec.description}{mark}")
+        print("\nwarpmps cases CASE lists a case's parameters (type, default, unit, allowed range, meaning).")
+        return 0
+    from .params import format_parameters
+
+    try:
+        print(format_parameters(case), end="")
+    except ConfigError as e:
+        return _fail(str(e))
+    return 0
+
+
 def _fail(msg, code=2):
     print(f"warpmps: error: {msg}", file=sys.stderr)
     return code
@@ -122,6 +144,10 @@ def _fail(msg, code=2):
 
 def main(argv=None):
     args = _parser().parse_args(argv)
+    if args.verbose:
+        from . import runtime
+
+        runtime.set_verbose(True)
     if args.command == "export-usd":
         return export_usd(args)
     if args.command == "study":
@@ -129,9 +155,7 @@ def main(argv=None):
 
         return study_main(args)
     if args.command == "cases":
-        for name, spec in scenes.CASES.items():
-            print(f"{name:14s} {spec.description}")
-        return 0
+        return list_cases(args.case)
 
     # --- validate everything before any work
     try:
@@ -175,10 +199,9 @@ def main(argv=None):
         if args.device not in (None, "cpu", "cuda") and not str(args.device).startswith("cuda:"):
             raise ConfigError(f"--device = {args.device!r}: allowed 'cpu' or 'cuda'")
         if args.device is not None and args.device.startswith("cuda"):
-            import warp as wp
+            from . import runtime
 
-            wp.init()
-            if not wp.is_cuda_available():
+            if not runtime.init().is_cuda_available():
                 raise ConfigError(f"--device = {args.device!r}: no CUDA device is available here; allowed: cpu")
         usd_kinds = tuple(k.strip() for k in args.usd_kinds.split(",") if k.strip())
         usd_fields = () if args.usd_fields.strip() in ("none", "") else tuple(k.strip() for k in args.usd_fields.split(",") if k.strip())
@@ -203,9 +226,11 @@ def main(argv=None):
     except ConfigError as e:
         return _fail(str(e))
 
+    from . import runtime
     from .simulation import Simulation
     from .solver import GuardTrip
 
+    runtime.set_notices(not args.quiet)
     try:
         if args.restart is not None:
             sim = Simulation.restart(args.restart, device=args.device, changed_scene=args.changed_scene)
@@ -226,8 +251,7 @@ def main(argv=None):
     if isinstance(trip, GuardTrip):
         print(f"warpmps: {trip}\nwarpmps: wrote the samples up to the last good state to {path}", file=sys.stderr)
         return 3
-    if not args.quiet:
-        print(f"warpmps: {sim.steps} steps in {sim.wall_time:.1f} s; wrote {', '.join(recorder.paths)}", file=sys.stderr)
+    print(f"warpmps: {sim.steps} steps in {sim.wall_time:.1f} s; wrote {', '.join(recorder.paths)}", file=sys.stderr)
     return 0
 
 

@@ -78,62 +78,72 @@ class SolverConfig:
     """Numerical method of the explicit-MPS solver.
 
     Attributes:
-        eos: equation of state, ``"linear"`` (p = c^2 rho0 (n - n0)/n0) or ``"tait"``.
-        tait_gamma: exponent of the Tait form.
-        allow_tension: keep negative EOS pressures of interior particles (n >= beta n0).
-        pressure_gradient: eq. 2 as ``"standard"`` (p_j - p_hat_i, Koshizuka & Oka) or
-            ``"symmetric"`` (p_i + p_j, Oochi et al. 2010), or ``"conservative"`` (the default: the
+        eos: equation of state of the explicit pressure, linear or Tait. With ``"linear"``,
+            p = c^2 rho0 (n - n0)/n0; with ``"tait"``, p = rho0 c^2 / gamma ((n/n0)^gamma - 1),
+            gamma = ``tait_gamma``.
+        tait_gamma: exponent gamma of the Tait equation of state. Used with ``eos="tait"`` only.
+        allow_tension: keep negative EOS pressures of interior particles. Interior means
+            n >= beta n0; when off, negative pressures are set to 0.
+        pressure_gradient: form of the pressure gradient term of the momentum equation. The
+            choices: ``"standard"``, eq. 2 with p_j - p_hat_i (Koshizuka & Oka); ``"symmetric"``,
+            eq. 2 with p_i + p_j (Oochi et al. 2010); ``"conservative"`` (the default), the
             symmetric form with the gradient weight r_e/r, whose pair forces derive from the EOS
-            energy; eq. 2's forms pump energy into still water, see docs/validation.md).
-        beta: free-surface threshold in (0, 1): n < beta n0 means free surface, p = 0.
-        re_ratio: influence radius of number density and gradient over the diameter (> 1).
-        re_lap_ratio: influence radius of the Laplacian over the diameter (> 1).
-        rho0: water density (kg/m^3).
-        nu: kinematic viscosity (m^2/s).
-        gravity: gravitational acceleration vector (m/s^2), any direction.
-        gravity_ramp: gravity is ramped in smoothly over this time (s) from t = 0 (0: at once),
-            so that water released from a lattice settles without a pressure shock.
-        sound_speed: numerical sound speed c (m/s); None lets the case choose 10x its flow speed.
-        damping_time: relax the initial state by velocity damping until this time (s); 0: never.
-        damping_tau: time scale tau (s) of that damping, a = -u / tau.
-        artificial_viscosity: alpha of the viscous pair pressure for approaching pairs that keeps
-            explicit pressure from pumping energy into still water (0: off), in [0, 1].
-        collision: ``"on"`` or ``"off"``: the Koshizuka & Oka collision model on the predicted
-            state, which keeps explicit pressure from letting particles cluster.
-        collision_distance: pairs closer than this times (d_i + d_j)/2 collide, in (0, 1].
-        restitution: restitution coefficient of the collision model, in [0, 1].
-        dt_mode: ``"adaptive"`` (dt from the CFL, sound-speed and viscous limits, on the device)
-            or ``"fixed"``.
-        dt: the fixed time step (s), required with dt_mode="fixed"; at most 0.25 d0 / c.
+            energy. Eq. 2's forms pump energy into still water, see docs/validation.md.
+        beta: free-surface threshold: n < beta n0 means free surface, p = 0.
+        re_ratio: influence radius of number density and gradient, over the diameter.
+        re_lap_ratio: influence radius of the Laplacian, over the diameter.
+        rho0 [kg/m^3]: water density.
+        nu [m^2/s]: kinematic viscosity.
+        gravity [m/s^2]: gravitational acceleration vector, any direction.
+        gravity_ramp [s]: gravity is ramped in smoothly over this time from t = 0; 0: at once.
+            The ramp (a smoothstep) lets water released from a lattice settle without a
+            pressure shock.
+        sound_speed [m/s]: numerical sound speed c; None: 10x the case's reference flow speed.
+            The dataclass default is None and the case fills it in; a given value must be > 0.
+        damping_time [s]: relax the initial state by velocity damping until this time; 0: never.
+        damping_tau [s]: time scale tau of that damping, a = -u / tau.
+        artificial_viscosity: alpha of the viscous pair pressure for approaching pairs; 0: off.
+            It keeps explicit pressure from pumping energy into still water.
+        collision: the Koshizuka & Oka collision model on the predicted state, on or off. It
+            keeps explicit pressure from letting particles cluster.
+        collision_distance: pairs closer than this times (d_i + d_j)/2 collide.
+        restitution: restitution coefficient of the collision model.
+        dt_mode: time step from the stability limits (adaptive), or fixed at dt. With
+            ``"adaptive"`` dt follows the CFL, sound-speed and viscous limits, on the device.
+        dt [s]: the fixed time step of dt_mode="fixed"; None, or > 0 and at most 0.25 d0 / c.
+            Required with dt_mode="fixed".
         courant: flow-speed CFL number, dt <= courant d0 / u_max.
-        courant_sound: sound-speed number, dt <= courant_sound d0 / c, at most 0.25.
+        courant_sound: sound-speed number, dt <= courant_sound d0 / c.
         courant_viscous: viscous number, dt <= courant_viscous d0^2 / nu.
-        dt_max: largest adaptive step (s).
-        speed_limit: guard bound on particle speed (m/s); None means the sound speed.
-        domain_margin: guard domain = the scene's bounding box grown by this (m); None: 25 % of
-            the box's largest side.
-        contact_stiffness: k of the solid contact pressure p_c = k rho0 c^2 (d_ij / r - 1) between
-            body particles and other bodies' or boundary particles (> 0; 1: the water's stiffness).
-        contact_damping: zeta, the normal damping of a contact as a fraction of critical, in [0, 2].
-        friction_mu: friction coefficient mu of eq. 9 (0: no friction stage), in [0, 2].
-        friction_gamma: contact-area parameter gamma of eq. 9 (area gamma pi d^2), in (0, 1];
-            mu gamma pi = 0.157 with the defaults (the paper's value).
-        reorder_interval: reorder particle arrays by cell every this many steps (0: never).
-        grid_dim: hash-grid size per axis (cells).
-        grid_cell_fraction: hash-grid cell size as a fraction of the largest query radius, in
-            [0.25, 1]: 1 visits 3 x 3 x 3 cells per query, 0.5 visits 5 x 5 x 5 smaller ones
-            (fewer candidates to test; see benchmarks/throughput.py --cell-fraction).
-        neighbor_list_size: slots per particle of the step's neighbour list, built once per step
-            on x(t) and used by viscosity, number density, p_hat and the pressure gradient, in
-            [0, 1024]; 0: no list, every pass queries the hash grid. A particle with more
+        dt_max [s]: largest adaptive step.
+        speed_limit [m/s]: guard bound on particle speed; None (the sound speed), or > 0.
+        domain_margin [m]: guard domain = the scene's bounding box grown by this; None, or >= 0.
+            None: 25 % of the box's largest side, or the scene's own margin (friction_slide: the
+            wall length). The bridge scenes use twice their fall length whatever is given here.
+        contact_stiffness: k of the solid contact pressure p_c = k rho0 c^2 (d_ij / r - 1). It
+            acts between body particles and other bodies' or boundary particles; 1: the water's
+            stiffness.
+        contact_damping: zeta, the normal damping of a contact as a fraction of critical.
+        friction_mu: friction coefficient mu of eq. 9; 0: no friction stage.
+        friction_gamma: contact-area parameter gamma of eq. 9 (area gamma pi d^2). With the
+            defaults mu gamma pi = 0.157 (the paper's value).
+        reorder_interval: reorder particle arrays by cell every this many steps; 0: never.
+        grid_dim: hash-grid size per axis, in cells.
+        grid_cell_fraction: hash-grid cell size as a fraction of the largest query radius. A
+            value of 1 visits 3 x 3 x 3 cells per query, 0.5 visits 5 x 5 x 5 smaller ones (fewer
+            candidates to test; see benchmarks/throughput.py --cell-fraction).
+        neighbor_list_size: slots per particle of the step's neighbour list; 0: no list. The
+            list is built once per step on x(t) and used by viscosity, number density, p_hat and
+            the pressure gradient; with 0 every pass queries the hash grid. A particle with more
             neighbours than this is handled by the grid: the size changes speed, not the pairs.
-        neighbor_skin: the list's skin as a fraction of the largest particle diameter, in
-            (0, 1]: the list holds pairs within the largest influence radius plus the skin, and
-            stays in use on x* while no particle has moved more than half the skin (else the
-            passes query the grid on x* for that step).
-        neighbor_rebuild: "every_step" (the list is built on every step's x(t)) or "when_moved"
-            (it is kept until a particle has moved more than half the skin from where it was
-            built; scenes with emitters, which change slots after the commit, always rebuild).
+        neighbor_skin: the neighbour list's skin, a fraction of the largest particle diameter.
+            The list holds pairs within the largest influence radius plus the skin, and stays in
+            use on x* while no particle has moved more than half the skin (else the passes query
+            the grid on x* for that step).
+        neighbor_rebuild: when the neighbour list is rebuilt: every step, or once particles moved.
+            With ``"every_step"`` the list is built on every step's x(t); with ``"when_moved"`` it
+            is kept until a particle has moved more than half the skin from where it was built.
+            Scenes with emitters, which change slots after the commit, always rebuild.
     """
 
     eos: str = "linear"
@@ -277,7 +287,19 @@ def to_json(obj) -> str:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Run settings: simulated duration (s) and output interval (s) of the series."""
+    """Run settings: simulated duration (s) and output interval (s) of the series.
+
+    Attributes:
+        duration [s]: simulated time of a run. It is what ``Simulation.run()`` and ``warpmps run``
+            advance by unless given another duration.
+        output_interval [s]: interval of the diagnostic series samples. A sample is taken at every
+            multiple of it (and at the end of a run that ends between them); time-averaged
+            diagnostics average over one interval. The USD stage and ``frames.h5`` get a frame
+            every k-th sample, fps = 1 / (k output_interval) (k: the smallest whole number giving
+            fps <= 50, unless the Recorder's ``fps`` is given, which must be of that form). Run-file
+            checkpoints (every ``checkpoint_interval``, default a tenth of the run) are written at
+            the first sample at or past each due time, and at the end.
+    """
 
     duration: float = 1.0
     output_interval: float = 0.01

@@ -19,13 +19,14 @@ import warp as wp
 from . import scenes
 from .config import Case
 from .model import KIND_NAMES
+from . import runtime
 from .progress import ProgressBar
 from .solver import GuardTrip, Solver
 
 
 def resolve_device(device):
     """'cpu', 'cuda', 'cuda:N' or None (CUDA when present, else CPU) -> a Warp device."""
-    wp.init()
+    runtime.init()
     if device is None:
         return wp.get_device("cuda:0" if wp.is_cuda_available() else "cpu")
     if device == "cuda" and not wp.is_cuda_available():
@@ -50,6 +51,7 @@ class Simulation:
             raise ValueError("pass overrides with a case name or a Scene, or build the Case with make_case")
         self.case = case
         self.device = resolve_device(device)
+        runtime.load_kernels(self.device)  # compiled once per machine, with a word when it takes a while
         setup = scenes.build(case, self.device)
         self.model, self.state = setup.model, setup.state
         self.diagnostics = setup.diagnostics
@@ -84,8 +86,14 @@ class Simulation:
 
     @property
     def dt(self) -> float:
-        """The last time step (s)."""
+        """The last time step (s), as taken (shortened when it landed on an output time)."""
         return float(self.state.dt.numpy()[0])
+
+    @property
+    def dt_limit(self) -> float:
+        """The last step's size from the stability limits (s), before any shortening to land on
+        an output time: the step size the run is actually making."""
+        return float(self.state.dt.numpy()[1])
 
     @property
     def particle_count(self) -> int:
@@ -204,7 +212,7 @@ class Simulation:
         bar = ProgressBar(t_end, label=self.case.name, start=t_start, enabled=progress)
         t0 = _time.perf_counter()
         try:
-            progress_cb = (lambda t, n: bar.update(t, self.steps, self.dt)) if progress else None
+            progress_cb = (lambda t, n: bar.update(t, self.steps, self.dt_limit)) if progress else None
             while not self.solver.reached(self.time, t_end):
                 target = (self.output_index + 1) * interval
                 if self.solver.reached(self.time, target):  # already there (a run that ended between output times)

@@ -427,9 +427,9 @@ def run_case(name, device=None, quick=False):
 def run_all(device=None, out=None, quick=False, names=None):
     """Run every stability case (or those in ``names``); write ``out/stability.csv`` and
     ``out/stability.md`` when ``out`` is given. Returns one dict per case (see the module docstring)."""
-    import warp as wp
+    from . import runtime
 
-    wp.init()
+    runtime.init()
     rows = []
     for nm, _, _, _ in CASES:
         if names is not None and nm not in names:
@@ -452,7 +452,9 @@ def _cell(v, digits=3):
 
 
 def write_csv(rows, path):
-    with open(path, "w", newline="") as f:
+    from .io import ensure_parent
+
+    with open(ensure_parent(path), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS + ["description"])
         w.writeheader()
         for r in rows:

@@ -98,6 +98,7 @@ METRICS = {
     "hydrostatic": ("mean |p - rho g h| / (rho g h) over probes", _hydrostatic),
     "dam_break": ("RMS relative error of the front vs Martin & Moyce, 0.8 <= T <= 3.3", _dam_break),
     "dam_break_3d": ("RMS relative error of the front vs Martin & Moyce, 0.8 <= T <= 3.3", _dam_break),
+    "dam_break_small": ("RMS relative error of the front vs Martin & Moyce, 0.8 <= T <= 3.3", _dam_break),
     "floating_log": ("|submerged fraction - specific gravity|", _floating_log),
     "friction_slide": ("|a - g (sin - mu cos)| / g (sin - mu cos)", _friction_slide),
 }
@@ -136,7 +137,7 @@ def _precheck(c):
     if c.name == "hydrostatic" and dur < c.scene.settle_time + c.run.output_interval - 1e-12:
         raise ConfigError(f"hydrostatic: duration = {dur:g} s must be longer than settle_time = {c.scene.settle_time:g} s "
                           f"by at least one output interval ({c.run.output_interval:g} s): the probes are averaged after it")
-    if c.name in ("dam_break", "dam_break_3d"):
+    if c.name in ("dam_break", "dam_break_3d", "dam_break_small"):
         from .validation import martin_moyce
 
         a = max(1, round(c.scene.column_width / c.scene.d0)) * c.scene.d0
@@ -230,8 +231,10 @@ def columns(rows):
 
 
 def write_csv(rows, path):
+    from .io import ensure_parent
+
     cols = columns(rows)
-    tmp = path + ".tmp"
+    tmp = ensure_parent(path) + ".tmp"
     with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
@@ -304,7 +307,9 @@ def plot(rows, path, title="error vs wall time", ylabel="error"):
     ax.set_title(f"{title}\nerror = {ylabel}", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    tmp = path + ".tmp.png"
+    from .io import ensure_parent
+
+    tmp = ensure_parent(path) + ".tmp.png"
     fig.savefig(tmp, format="png")
     os.replace(tmp, path)
     return path
@@ -339,11 +344,11 @@ def parse_d0s(text):
     return vals
 
 
-def add_parser(sub):
+def add_parser(sub, parents=()):
     """Add ``study`` to the CLI's subparsers."""
-    s = sub.add_parser("study", help="studies: error vs runtime over resolutions, stability of stiff and extreme cases")
+    s = sub.add_parser("study", help="studies: error vs runtime over resolutions, stability of stiff and extreme cases", parents=list(parents))
     ss = s.add_subparsers(dest="study", required=True)
-    e = ss.add_parser("error-vs-runtime", help="run a case at several d0; write DIR/CASE_error_vs_runtime.csv and .png")
+    e = ss.add_parser("error-vs-runtime", parents=list(parents), help="run a case at several d0; write DIR/CASE_error_vs_runtime.csv and .png")
     e.add_argument("case", help=f"one of {', '.join(METRICS)}")
     e.add_argument("--d0", required=True, metavar="A,B,C", help="particle diameters in metres, comma-separated")
     e.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
@@ -351,7 +356,7 @@ def add_parser(sub):
     e.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the case's)")
     e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a scene or solver parameter (repeatable)")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
-    st = ss.add_parser("stability", help="stiff and extreme cases; write DIR/stability.csv and DIR/stability.md")
+    st = ss.add_parser("stability", parents=list(parents), help="stiff and extreme cases; write DIR/stability.csv and DIR/stability.md")
     st.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
     st.add_argument("--out", default="out/study", help="output directory (default: ./out/study)")
     st.add_argument("--quick", action="store_true", help="shorter runs (as the tests)")
@@ -362,10 +367,9 @@ def _check_device(device):
     if device not in (None, "cpu", "cuda") and not str(device).startswith("cuda:"):
         raise ConfigError(f"--device = {device!r}: allowed 'cpu' or 'cuda'")
     if device is not None and device.startswith("cuda"):
-        import warp as wp
+        from . import runtime
 
-        wp.init()
-        if not wp.is_cuda_available():
+        if not runtime.init().is_cuda_available():
             raise ConfigError(f"--device = {device!r}: no CUDA device is available here; allowed: cpu")
 
 

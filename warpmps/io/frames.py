@@ -21,6 +21,7 @@ import h5py
 import numpy as np
 
 from ..model import KIND_NAMES
+from . import ensure_parent
 
 
 class FrameWriter:
@@ -30,7 +31,7 @@ class FrameWriter:
         self.f = None
 
     def _create(self, n_bodies):
-        f = h5py.File(self.path, "w", libver="latest")
+        f = h5py.File(ensure_parent(self.path), "w", libver="latest")
         g = f.create_group("frames")
         g.attrs["kinds"] = json.dumps(KIND_NAMES)
         opts = dict(compression="gzip", compression_opts=1)

@@ -9,16 +9,19 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 
 import h5py
 import numpy as np
 import warp as wp
 
+from . import ensure_parent
+
 
 def write_run(sim, path, checkpoint=True, status=None):
     from .. import __version__
 
-    path = os.fspath(path)
+    path = ensure_parent(path)
     tmp = f"{path}.tmp-{os.getpid()}"
     try:
         with h5py.File(tmp, "w") as f:
@@ -73,7 +76,9 @@ def write_run(sim, path, checkpoint=True, status=None):
                     ds = bg.create_dataset(name, data=data)
                     ds.attrs["units"] = units[name]
                     ds.attrs["shape"] = "[T, K, 4]" if name == "orientation" else "[T, K, 3]"
-                fates = sim.fates()
+                with warnings.catch_warnings():  # "no log released yet" is for a user asking, not for every checkpoint
+                    warnings.simplefilter("ignore")
+                    fates = sim.fates()
                 if fates is not None:
                     ds = bg.create_dataset("fate", data=np.array(fates, dtype=h5py.string_dtype()))
                     ds.attrs["when"] = sim.time

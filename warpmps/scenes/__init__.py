@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from ..config import Case, ConfigError, RunConfig, SolverConfig, field_types, parse_value
 from ..scene import Scene, as_scene, load_scene_file
 from .bridge import BRIDGE, BRIDGE_SMALL
-from .dam_break import DAM_BREAK, DAM_BREAK_3D
+from .dam_break import DAM_BREAK, DAM_BREAK_3D, DAM_BREAK_SMALL
 from .floating_log import FLOATING_LOG
 from .friction_slide import FRICTION_SLIDE
 from .hydrostatic import HYDROSTATIC
@@ -36,13 +36,13 @@ class Setup:
     solids: dict = field(default_factory=dict)  # name -> (id_lo, id_hi) of the named solids
 
 
-CASES: dict = {s.name: s for s in (HYDROSTATIC, DAM_BREAK, DAM_BREAK_3D, FLOATING_LOG, LOG_DROP, FRICTION_SLIDE, BRIDGE, BRIDGE_SMALL)}
+CASES: dict = {s.name: s for s in (DAM_BREAK_SMALL, HYDROSTATIC, DAM_BREAK, DAM_BREAK_3D, FLOATING_LOG, LOG_DROP, FRICTION_SLIDE, BRIDGE, BRIDGE_SMALL)}
 """Case name -> Scene. warpmps.register_case adds to it."""
 
 BUILTIN = frozenset(CASES)
 
-DEFAULT_CASE = "dam_break"
-"""What plain ``warpmps run`` runs (at the case's default, CI-sized resolution)."""
+DEFAULT_CASE = "dam_break_small"
+"""What plain ``warpmps run`` runs: a dam break small enough to finish in about 20 s on one CPU core."""
 
 
 def case_names():

@@ -16,12 +16,24 @@ from ..config import check_range
 from ..scene import Scene
 
 DESCRIPTION = "quasi-2D dam break (column a x 2a, tank 4a); surge front vs Martin & Moyce"
+DESCRIPTION_SMALL = "the default: dam_break at a/d0 = 10 (d0 = 1 cm, ~1,000 particles, ~20 s on one CPU core)"
 DESCRIPTION_3D = "full 3D dam break (tank width = width); surge front vs Martin & Moyce"
 
 
 @dataclass(frozen=True)
 class Params:
-    """Geometry (m). ``width``: tank width in y; None means a slab of ``slab_layers`` particles."""
+    """Geometry (m). ``width``: tank width in y; None means a slab of ``slab_layers`` particles.
+
+    Lengths are rounded to whole particles of size d0. ``dam_break_3d`` (:class:`Params3D`) has
+    the same fields with d0 = 0.01 m and width = 0.1 m as defaults.
+
+    Attributes:
+        d0 [m]: particle diameter (lattice spacing), at most column_width / 4.
+        column_width [m]: width a of the water column. The column is 2a high, the tank 4a long.
+        slab_layers: particle layers across the quasi-2D slab, used when width is None.
+        width [m]: tank width in y; None (a slab of slab_layers particles), or >= 4 d0.
+        tank_height_ratio: tank height over the column width a. The tank's top is open.
+    """
 
     d0: float = 0.005
     column_width: float = 0.1
@@ -85,5 +97,16 @@ class DamBreak3D(DamBreak):
     Params = Params3D
 
 
+class DamBreakSmall(DamBreak):
+    """The default case: ``dam_break`` at a / d0 = 10 (d0 = 1 cm), about 1,000 particles and
+    2,400 steps, which runs in about 20 s on one CPU core and shows the surge front running out
+    along the floor as the column collapses (compared with Martin & Moyce in the run file)."""
+
+    name = "dam_break_small"
+    description = DESCRIPTION_SMALL
+    param_defaults = {"d0": 0.01}
+
+
 DAM_BREAK = DamBreak()
 DAM_BREAK_3D = DamBreak3D()
+DAM_BREAK_SMALL = DamBreakSmall()

@@ -27,7 +27,19 @@ DESCRIPTION = "one log (specific gravity 0.7) released in still water; submerged
 
 @dataclass(frozen=True)
 class Params(LogParams):
-    """Log (see LogParams, lengths in m), tank margin around it and water depth (m)."""
+    """Log (see LogParams, lengths in m), tank margin around it and water depth (m).
+
+    The tank is the log's extent plus ``margin`` at each end (x) and ``side_margin`` at each side
+    (y), rounded up to whole particles; its walls reach at least 4 d0 above the still water.
+
+    Attributes:
+        d0 [m]: particle diameter of the scene (water, tank and log), the lattice spacing.
+        margin [m]: water beyond each end of the log, along x; at least 2 d0.
+        side_margin [m]: water beside the log on each side, across y; at least 2 d0.
+        depth [m]: still-water depth; at least trunk_diameter + 2 d0.
+        release_fraction: part of the trunk diameter below the surface at release. The water
+            the log displaces there is removed.
+    """
 
     margin: float = 0.6
     side_margin: float = 0.6

@@ -26,7 +26,22 @@ DESCRIPTION = "a box on a wall inclined at an angle; sliding acceleration vs g (
 
 @dataclass(frozen=True)
 class Params:
-    """Angle (degrees), box size (m), yaw (degrees), wall length and width (m), specific gravity."""
+    """Angle (degrees), box size (m), yaw (degrees), wall length and width (m), specific gravity.
+
+    Attributes:
+        d0 [m]: particle diameter (lattice spacing) of the wall and the box.
+        angle [deg]: incline of the wall. The solver's gravity is tilted by it about y; a gravity
+            given by hand must be tilted the same way (the build refuses one that is not).
+        box [m]: the box's size along x, y and z (each at least d0). It is filled with particles
+            of diameter d0, rounded to whole particles.
+        yaw [deg]: turn of the box about the wall normal. It keeps the box's bottom particles from
+            all locking into the wall lattice's pockets at once.
+        length [m]: wall length along the slope (x); at least 2x the box's largest side. The box
+            starts a quarter of it from the wall's upslope end; it is also the guard's domain
+            margin unless domain_margin is set.
+        width [m]: wall width across the slope (y); at least 1.5x the box's largest side.
+        specific_gravity: density of the box's particles over the water density rho0.
+    """
 
     d0: float = 0.1
     angle: float = 30.0

@@ -25,7 +25,21 @@ DESCRIPTION = "water at rest in a tank; probe pressure vs rho g h, free-surface 
 
 @dataclass(frozen=True)
 class Params:
-    """Geometry (m). Lengths are rounded to whole particles of size d0."""
+    """Geometry (m). Lengths are rounded to whole particles of size d0.
+
+    The water box fills the tank's floor (length x width); the tank walls reach 4 d0 above the
+    still-water surface.
+
+    Attributes:
+        d0 [m]: particle diameter (lattice spacing), at most min(length, width, depth) / 4.
+        length [m]: length of the water box and tank in x.
+        width [m]: width of the water box and tank in y.
+        depth [m]: still-water depth.
+        probe_depths [m]: depths of the pressure probes below the still-water surface. Each is in
+            (0, depth); the probes sit on the tank's vertical centre line.
+        settle_time [s]: time after which the water is taken to be at rest. The probe pressures
+            are compared with rho g h over settle_time <= t <= duration.
+    """
 
     d0: float = 0.02
     length: float = 0.3

@@ -25,7 +25,21 @@ DESCRIPTION = "logs dropped crosswise onto one another and onto a floor, in air 
 
 @dataclass(frozen=True)
 class Params(LogParams):
-    """Logs (LogParams, m), their number, spacing (m), angles (degrees), medium and water depth (m)."""
+    """Logs (LogParams, m), their number, spacing (m), angles (degrees), medium and water depth (m).
+
+    The tank is square: the horizontal reach of a log, turned any way, plus ``margin`` on each
+    side. The lowest log starts just above the floor (in water: above the water surface).
+
+    Attributes:
+        d0 [m]: particle diameter of the scene (tank, water and logs), the lattice spacing.
+        logs: number of logs stacked above the floor.
+        gap [m]: vertical gap between consecutive logs; at least d0.
+        yaw_step [deg]: extra turn of each log beyond 90 degrees from the one below.
+        tilt [deg]: tilt of each log about its own cross axis.
+        medium: what fills the tank, air or water. With "water" the tank is filled to depth.
+        depth [m]: water depth with medium="water"; at least 2 d0. Unused in air.
+        margin [m]: room between the logs' reach and the tank's side walls; at least 2 d0.
+    """
 
     logs: int = 3
     gap: float = 0.5

@@ -100,6 +100,7 @@ def build(b, p, solver):
              "scale": p.scale, "release_time": np.asarray(times, np.float64), "frame": "channel: x downstream along the bed, y across, z normal to the bed"}
     b.attrs.update(attrs)
     b.body_shapes = [(rest, shape.diameters)] * p.log_count
-    b.set_fates(lambda sim: log_fates(sim, g, U, attrs["log_length"], p.scale))
+    first = min(times) if times else None
+    b.set_fates(lambda sim: log_fates(sim, g, U, attrs["log_length"], p.scale, first_release=first))
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -11,13 +12,15 @@ from .geometry import Geometry
 FATES = ("not released", "passed under the bridge", "held at the bridge", "on a road", "in the channel upstream")
 
 
-def log_fates(sim, g: Geometry, U, log_length, scale=1.0, window=0.5):
+def log_fates(sim, g: Geometry, U, log_length, scale=1.0, window=0.5, first_release=None):
     """Each log's fate at the current time (strings of FATES):
     not released; passed under the bridge (centre of mass downstream of the deck, or removed at
     the outflow); on a road (centre of mass outside the channel's width, above the bank top minus
     half a d0); held at the bridge (centre of mass within a log length plus 1 m (x scale) of the
     deck face, and its mean speed over the last ``window`` seconds (x sqrt scale) of samples below
-    0.3 U); in the channel upstream (the rest)."""
+    0.3 U); in the channel upstream (the rest). When no log has been released yet, a warning
+    says when the feeder releases the first (``first_release``, s), so an empty blockage is not
+    mistaken for a result."""
     from ...state import COUNTERS
 
     released = int(sim.state.counters.numpy()[COUNTERS["logs_released"]])
@@ -44,6 +47,10 @@ def log_fates(sim, g: Geometry, U, log_length, scale=1.0, window=0.5):
             out.append(FATES[2])
         else:
             out.append(FATES[4])
+    if out and released == 0:
+        when = f"the feeder releases the first at t = {first_release:.3g} s (feeder_start x sqrt(scale)); " if first_release is not None else ""
+        warnings.warn(f"no log has been released yet at t = {sim.time:.3g} s: {when}every fate is 'not released' and the blockage "
+                      "series are zero; run longer to see the logs", stacklevel=3)
     return out
 
 

@@ -1,0 +1,125 @@
+"""Warp's runtime, started quietly, and the kernels compiled once with a word to the user.
+
+Warp prints a banner, a line per kernel module it loads and, on a machine without an NVIDIA
+driver, a CUDA warning from its native library. warpmps silences all three unless asked to be
+verbose (``warpmps --verbose ...``, ``WARPMPS_VERBOSE=1`` or :func:`set_verbose`), and says
+itself, in one line, when the kernels are being compiled into Warp's cache (the first run on a
+machine, or after an upgrade) and how long that took.
+
+A Warp log level set by the user before warpmps starts Warp is left as it is.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import threading
+import time
+
+_verbose = None  # None: from WARPMPS_VERBOSE
+_notices = True
+_loaded = set()  # devices whose kernels are loaded
+_CUDA_DRIVER_WARNING = "Could not find or load the NVIDIA CUDA driver"
+
+
+def verbose() -> bool:
+    """Whether Warp's own output is shown (``--verbose`` or ``WARPMPS_VERBOSE=1``)."""
+    if _verbose is not None:
+        return _verbose
+    return os.environ.get("WARPMPS_VERBOSE", "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def set_verbose(flag: bool):
+    """Show (True) or silence (False) Warp's banner, module lines and CUDA warning."""
+    global _verbose
+    _verbose = bool(flag)
+
+
+def set_notices(flag: bool):
+    """Whether warpmps says when it compiles kernels (the CLI's ``--quiet`` turns this off)."""
+    global _notices
+    _notices = bool(flag)
+
+
+def _notice(text):
+    if _notices:
+        print(f"warpmps: {text}", file=sys.stderr, flush=True)
+
+
+def init():
+    """Start Warp once (idempotent): quiet unless verbose."""
+    import warp as wp
+
+    if verbose():
+        wp.init()
+        return wp
+    if wp.config.log_level == wp.LOG_INFO:  # Warp's default: the user has not chosen
+        wp.config.log_level = wp.LOG_WARNING
+    with _native_stderr_filtered():
+        wp.init()
+    return wp
+
+
+class _native_stderr_filtered:
+    """Capture what native code writes to file descriptor 2 (Warp's CUDA-driver warning is an
+    fprintf there) and pass on every line except that warning."""
+
+    def __enter__(self):
+        try:
+            sys.stderr.flush()
+        except (AttributeError, ValueError):
+            pass
+        try:
+            self._saved = os.dup(2)
+        except OSError:  # no descriptor 2 (some embedded interpreters): nothing to filter
+            self._saved = None
+            return self
+        self._tmp = tempfile.TemporaryFile()
+        os.dup2(self._tmp.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        if self._saved is None:
+            return False
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        self._tmp.seek(0)
+        text = self._tmp.read().decode("utf-8", errors="replace")
+        self._tmp.close()
+        rest = [line for line in text.splitlines() if _CUDA_DRIVER_WARNING not in line]
+        if rest:
+            print("\n".join(rest), file=sys.stderr, flush=True)
+        return False
+
+
+def load_kernels(device):
+    """Load (and on a cold cache compile) every warpmps kernel module for ``device``, in
+    parallel, before the first step. On a warm cache this takes milliseconds; when it takes
+    longer than half a second, one line says the kernels are compiling and one how long it took."""
+    wp = init()
+    key = str(device)
+    if key in _loaded:
+        return 0.0
+    from . import meshes, ops  # noqa: F401  (import every kernel module)
+
+    t0 = time.perf_counter()
+    said = threading.Event()
+
+    def announce():
+        said.set()
+        where = getattr(wp.config, "kernel_cache_dir", None)
+        _notice(f"compiling the Warp kernels for {key} (once per machine and Warp version; cached in {where}) ...")
+
+    timer = threading.Timer(0.5, announce)
+    timer.daemon = True
+    timer.start()
+    try:
+        wp.load_module("warpmps.kernels", device=device, recursive=True, max_workers=max(1, min(8, os.cpu_count() or 1)))
+    finally:
+        timer.cancel()
+    elapsed = time.perf_counter() - t0
+    if said.is_set():
+        _notice(f"compiled the kernels in {elapsed:.1f} s")
+    _loaded.add(key)
+    return elapsed
