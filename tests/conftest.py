@@ -4,10 +4,10 @@ import pathlib
 import sys
 
 import pytest
-import warp as wp
 
-wp.config.quiet = True
-wp.init()
+from warpmps import runtime
+
+wp = runtime.init()  # Warp started once, quietly (WARPMPS_VERBOSE=1 shows its output)
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from helpers import CPU_KERNELS, NO_CPU_REASON  # noqa: E402

@@ -19,8 +19,10 @@ def run_cli(*args, cwd=None):
 def test_cases_lists_one_line_each():
     r = run_cli("cases")
     assert r.returncode == 0
-    lines = [l for l in r.stdout.splitlines() if l.strip()]
+    table = r.stdout.split("\n\n")[0]  # then a hint: warpmps cases CASE lists the parameters
+    lines = [l for l in table.splitlines() if l.strip()]
     assert [l.split()[0] for l in lines] == warpmps.case_names()
+    assert "(default)" in lines[warpmps.case_names().index(warpmps.scenes.DEFAULT_CASE)]
 
 
 @pytest.mark.parametrize(

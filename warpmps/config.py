@@ -31,7 +31,8 @@ _RECORDED = threading.local()
 @contextlib.contextmanager
 def recording_checks():
     """Record the ranges and choices that check_range / check_choice enforce while inside:
-    yields {name: [allowed text, ...]} (how :func:`warpmps.parameters` lists allowed ranges)."""
+    yields {name: [("range", lo, hi, lo_open, hi_open) or ("choice", choices), ...]} (how
+    :func:`warpmps.parameters` lists allowed ranges)."""
     outer = getattr(_RECORDED, "checks", None)
     _RECORDED.checks = {}
     try:
@@ -40,10 +41,10 @@ def recording_checks():
         _RECORDED.checks = outer
 
 
-def _record(name, text):
+def _record(name, check):
     checks = getattr(_RECORDED, "checks", None)
     if checks is not None:
-        checks.setdefault(name, []).append(text)
+        checks.setdefault(name, []).append(check)
 
 
 def range_text(lo=None, hi=None, lo_open=False, hi_open=False) -> str:
@@ -57,7 +58,7 @@ def range_text(lo=None, hi=None, lo_open=False, hi_open=False) -> str:
 
 def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
     """Raise ConfigError unless lo (<|<=) value (<|<=) hi, naming the parameter and the range."""
-    _record(name, range_text(lo, hi, lo_open, hi_open))
+    _record(name, ("range", lo, hi, lo_open, hi_open))
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ConfigError(f"{name} = {value!r} must be a finite number")
     bad = (lo is not None and (value <= lo if lo_open else value < lo)) or (
@@ -68,7 +69,7 @@ def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
 
 
 def check_choice(name, value, choices):
-    _record(name, ", ".join(map(repr, choices)))
+    _record(name, ("choice", tuple(choices)))
     if value not in choices:
         raise ConfigError(f"{name} = {value!r} is not allowed: choose one of {', '.join(map(repr, choices))}")
 
@@ -110,8 +111,8 @@ class SolverConfig:
         restitution: restitution coefficient of the collision model.
         dt_mode: time step from the stability limits (adaptive), or fixed at dt. With
             ``"adaptive"`` dt follows the CFL, sound-speed and viscous limits, on the device.
-        dt [s]: the fixed time step of dt_mode="fixed"; None, or > 0 and at most 0.25 d0 / c.
-            Required with dt_mode="fixed".
+        dt [s]: the fixed time step; None, or > 0 and at most 0.25 d0 / c. Required with
+            dt_mode="fixed".
         courant: flow-speed CFL number, dt <= courant d0 / u_max.
         courant_sound: sound-speed number, dt <= courant_sound d0 / c.
         courant_viscous: viscous number, dt <= courant_viscous d0^2 / nu.

@@ -20,7 +20,7 @@ import re
 import typing
 from dataclasses import dataclass
 
-from .config import RunConfig, SolverConfig, field_types, recording_checks
+from .config import RunConfig, SolverConfig, field_types, range_text, recording_checks
 
 _ENTRY = re.compile(r"^(?P<name>[A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(?P<unit>[^\]]*)\])?\s*:\s*(?P<text>.*)$")
 
@@ -82,6 +82,25 @@ def _parse_attributes(doc: str) -> dict:
     return {k: (u, t) for k, (u, t) in out.items()}
 
 
+def allowed_text(checks) -> str:
+    """The recorded checks of one parameter as one text: numeric ranges intersected (a
+    parameter checked twice, e.g. by a base class and by its scene, shows the tighter bounds)."""
+    ranges = [c[1:] for c in checks if c[0] == "range"]
+    choices = [c[1] for c in checks if c[0] == "choice"]
+    parts = []
+    if ranges:
+        lo, hi, lo_open, hi_open = None, None, False, False
+        for a, b, ao, bo in ranges:
+            if a is not None and (lo is None or a > lo or (a == lo and ao)):
+                lo, lo_open = a, ao
+            if b is not None and (hi is None or b < hi or (b == hi and bo)):
+                hi, hi_open = b, bo
+        parts.append(range_text(lo, hi, lo_open, hi_open))
+    for ch in dict.fromkeys(choices):
+        parts.append(", ".join(map(repr, ch)))
+    return "; ".join(parts)
+
+
 def _type_name(ann) -> str:
     if isinstance(ann, str):
         ann = eval(ann, vars(typing))  # noqa: S307  (annotations of the dataclasses themselves)
@@ -107,7 +126,7 @@ def _group(cls, instance, group, changed, checks) -> list:
     for f in dataclasses.fields(cls):
         unit, text = docs.get(f.name, ("", ""))
         value = getattr(instance, f.name)
-        rows.append(Parameter(f.name, group, _type_name(types[f.name]), value, unit, "; ".join(dict.fromkeys(checks.get(f.name, []))), text,
+        rows.append(Parameter(f.name, group, _type_name(types[f.name]), value, unit, allowed_text(checks.get(f.name, [])), text,
                               case_default=f.name in changed or plain.get(f.name, object()) != value))
     return rows
 

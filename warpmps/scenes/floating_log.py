@@ -33,7 +33,7 @@ class Params(LogParams):
     (y), rounded up to whole particles; its walls reach at least 4 d0 above the still water.
 
     Attributes:
-        d0 [m]: particle diameter of the scene (water, tank and log), the lattice spacing.
+        d0 [m]: particle diameter (lattice spacing) of the water, tank and log.
         margin [m]: water beyond each end of the log, along x; at least 2 d0.
         side_margin [m]: water beside the log on each side, across y; at least 2 d0.
         depth [m]: still-water depth; at least trunk_diameter + 2 d0.

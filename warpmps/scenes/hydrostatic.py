@@ -31,7 +31,8 @@ class Params:
     still-water surface.
 
     Attributes:
-        d0 [m]: particle diameter (lattice spacing), at most min(length, width, depth) / 4.
+        d0 [m]: particle diameter, at most min(length, width, depth) / 4. It is the lattice
+            spacing.
         length [m]: length of the water box and tank in x.
         width [m]: width of the water box and tank in y.
         depth [m]: still-water depth.

@@ -31,7 +31,7 @@ class Params(LogParams):
     side. The lowest log starts just above the floor (in water: above the water surface).
 
     Attributes:
-        d0 [m]: particle diameter of the scene (tank, water and logs), the lattice spacing.
+        d0 [m]: particle diameter (lattice spacing) of the tank, water and logs.
         logs: number of logs stacked above the floor.
         gap [m]: vertical gap between consecutive logs; at least d0.
         yaw_step [deg]: extra turn of each log beyond 90 degrees from the one below.

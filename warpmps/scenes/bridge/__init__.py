@@ -59,7 +59,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ...bodies import LogParams
-from ...config import ConfigError, check_range
+from ...config import check_range
 from ...scene import Scene
 
 DESCRIPTION = "the paper's scene: logs in a steep stream (Fr 1.15) jam under a slab bridge (~250k particles, GPU)"
@@ -68,7 +68,79 @@ DESCRIPTION_SMALL = "bridge scene Froude-scaled by 0.4, shortened, 10 logs (CPU-
 
 @dataclass(frozen=True)
 class Params(LogParams):
-    """Bridge scene at prototype scale (m, s); ``scale`` multiplies every length except d0."""
+    """Bridge scene at prototype scale (m, s); ``scale`` multiplies every length except d0.
+
+    Times and rates are prototype values too, Froude-scaled when built: ``feeder_start`` x
+    sqrt(scale), ``feeder_rate`` / sqrt(scale); the run settings (duration, output interval) are
+    model time. Heights (depth, bank, deck, weir) are rounded to the particle lattice. x runs
+    downstream along the bed from the inflow (x = 0), y across the channel, z normal to the bed.
+    The log's fields (:class:`warpmps.bodies.LogParams`) keep their meaning; its lengths are
+    prototype lengths, x scale.
+
+    Attributes:
+        d0 [m]: particle diameter, not scaled; at most depth * scale / 3. It is the lattice
+            spacing of water, walls and logs.
+        trunk_length [m]: trunk length of each log at prototype scale.
+        trunk_diameter [m]: trunk diameter of each log at prototype scale.
+        root_length [m]: root length of each log along its axis, at prototype scale; 0: no roots.
+        scale: Froude scale factor of the model, multiplying every length except d0.
+        channel_length [m]: channel length from the inflow (x = 0) to the downstream end.
+        width [m]: channel width between the side walls.
+        slope: bed slope tan(theta); it enters through gravity. The solver's gravity is
+            g = 9.81 (sin theta, 0, -cos theta) unless gravity is set.
+        depth [m]: depth h of the inflow and of the initial water.
+        froude: Froude number Fr of the inflow, U = Fr sqrt(g cos(theta) h).
+        buffer_layers: lattice layers of the inflow buffer (not scaled). The buffer of moving
+            ``inflow`` particles fills the depth upstream of x = 0.
+        road_start [m]: x where the roads begin and the side walls drop to bank_height.
+        road_width [m]: width of each of the two roads, on the side-wall tops; 0: no roads.
+        bank_height [m]: side-wall height from road_start on, the level of the roads. The paper
+            does not give it: the deck underside height (1.7 m) is taken.
+        parapet_height [m]: height of each road's outer parapet above the road.
+        upstream_wall_height [m]: side-wall height upstream of road_start. It is taller than the
+            bank, so that water backing up from the jam stays in the channel.
+        deck_x [m]: x of the deck's upstream face; at least feeder_x. The deck must also end
+            before the weir: deck_x <= channel_length - weir_thickness - deck_length.
+        deck_length [m]: deck length along the stream (at least 2 d0 when built). The paper does
+            not give it.
+        deck_thickness [m]: thickness of the deck slab (at least 2 d0 when built).
+        deck_clearance [m]: height of the deck underside above the bed; more than depth. It must
+            stay above the depth also after both are rounded to the lattice.
+        deck_small_particles: put small wall particles on the deck's upstream face. Their
+            diameter is small_ratio d0, at the centres of the face's lattice squares (contact
+            only), so that the logs' small root particles cannot slip through the face.
+        piers: number of piers under the deck, evenly across the channel; 0: none. Piers are
+            the paper's outlook; its scene has none.
+        pier_width [m]: width of each pier across the channel (at least d0 when built).
+        weir_height [m]: height of the weir at the downstream end; at most depth.
+        weir_thickness [m]: length of the weir along the stream.
+        outflow_drop [m]: water falling this far below the bed past the end is removed. The
+            removed water (and whole logs, by their centre of mass) counts as outflow.
+        fall_length [m]: water more than this past the end is removed (at least 3 d0 when
+            built). Twice it is the guard's domain margin.
+        feeder_x [m]: x where the logs are released, at most channel_length.
+        feeder_rate [1/s]: logs released per second, at prototype scale.
+        feeder_start [s]: time of the first log's release, at prototype scale.
+        log_count: number of logs the feeder releases; 0: none.
+        feeder_gap [m]: height of a released log's lowest particle above the still surface.
+        jitter_position [m]: half-width of the uniform random release offset in x and y; 0: none.
+            Drawn with ``seed`` when the scene is built.
+        jitter_yaw [deg]: half-width of the uniform random yaw of a release; 0: none.
+        seed: seed of the random release jitter. It fixes the release poses, so a restart
+            repeats them.
+        level_offset [m]: distance of the upstream level gauge from the deck face, at most deck_x.
+            It is measured upstream, to the gauge window's centre.
+        level_window [m]: length along the stream of the level gauges' windows. The discharge
+            slab has this length too (at least 2 d0).
+        downstream_offset [m]: distance of the downstream level gauge past the deck. It is
+            measured from the deck's downstream face to the gauge window's centre.
+        discharge_x [m]: x of the discharge section and inflow level gauge, <= channel_length.
+            The Froude number is measured there too.
+        range_length [m]: reach upstream of the deck face where logs count as blocking, <= deck_x.
+            Log particles there give ``projected_area_ratio`` and ``logs_in_range``.
+        capacity_factor: particle capacity over the initial particle count. The log particles,
+            half a second of inflow and 1024 particles are added on top.
+    """
 
     scale: float = 1.0
     channel_length: float = 30.0
@@ -145,8 +217,7 @@ class Params(LogParams):
         check_range("discharge_x", self.discharge_x, 0.0, self.channel_length)
         check_range("range_length", self.range_length, 0.0, self.deck_x, lo_open=True)
         check_range("capacity_factor", self.capacity_factor, 1.0, 10.0)
-        if self.d0 > self.depth * self.scale / 3.0:
-            raise ConfigError(f"d0 = {self.d0!r} is too coarse for the scaled depth {self.depth * self.scale:g} m: allowed (0, depth * scale / 3]")
+        check_range("d0", self.d0, 0.0, self.depth * self.scale / 3.0, lo_open=True)  # at least 3 particles over the scaled depth
 
 
 SMALL_DEFAULTS = {"scale": 0.4, "channel_length": 9.0, "road_start": 3.0, "deck_x": 6.0, "log_count": 10, "feeder_start": 0.8,
