@@ -24,7 +24,18 @@ from warpmps.diagnostics import FluidMotion, SolidForce
 
 @dataclass(frozen=True)
 class Params:
-    """Lengths in m."""
+    """Lengths in m.
+
+    Attributes:
+        d0 [m]: particle diameter, at most radius / 3.
+        tank_length [m]: length of the tank in x.
+        tank_width [m]: width of the tank in y.
+        radius [m]: radius of the water column (a cylinder mesh).
+        height [m]: height of the water column.
+        pier_x [m]: x of the pier's centre.
+        pier_width [m]: width of the cutwater pier across the surge.
+        pier_length [m]: length of the pier along the surge, noses included.
+    """
 
     d0: float = 0.02
     tank_length: float = 0.8

@@ -35,7 +35,28 @@ from warpmps.emitters import Inflow, LogFeeder, Outflow
 
 @dataclass(frozen=True)
 class Params:
-    """Lengths in m, at model scale."""
+    """Lengths in m, at model scale; the channel's own frame (x along the bed, z normal to it).
+
+    Attributes:
+        d0 [m]: particle diameter, at most depth / 2.5.
+        length [m]: length of the bed from the inflow to its downstream end.
+        bed_width [m]: width of the channel's flat bed.
+        bank_height [m]: height of the banks above the bed.
+        side_slope: the banks rise 1 in side_slope (horizontal run per unit rise).
+        slope: bed slope (rise over run); gravity is tilted by it.
+        depth [m]: water depth at the inflow and at the start.
+        froude: Froude number U / sqrt(g depth) of the inflow.
+        deck_x [m]: upstream face of the deck, along the bed.
+        deck_length [m]: length of the deck along the flow.
+        deck_thickness [m]: thickness of the deck slab.
+        deck_clearance [m]: height of the deck's underside above the bed.
+        pier_width [m]: width of each round-nosed pier across the flow.
+        pier_length [m]: length of each pier along the flow.
+        log_count: logs the feeder releases (0: none).
+        log_length [m]: length of each log (trunk only, 2 d0 thick).
+        feeder_rate [1/s]: logs released per second.
+        feeder_start [s]: time of the first release.
+    """
 
     d0: float = 0.05
     length: float = 3.0

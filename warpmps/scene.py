@@ -10,8 +10,15 @@ A scene is a subclass of :class:`Scene` with a frozen, validated parameter datac
 
     @dataclass(frozen=True)
     class PoolParams:
-        d0: float = 0.02          # particle diameter (m); every scene's Params has d0
-        depth: float = 0.2        # still-water depth (m)
+        '''Still water in a box.
+
+        Attributes:
+            d0 [m]: particle diameter. Every scene's Params has d0.
+            depth [m]: still-water depth.
+        '''
+
+        d0: float = 0.02
+        depth: float = 0.2
 
         def __post_init__(self):
             check_range("depth", self.depth, 4 * self.d0, None)

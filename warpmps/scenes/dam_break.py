@@ -16,7 +16,7 @@ from ..config import check_range
 from ..scene import Scene
 
 DESCRIPTION = "quasi-2D dam break (column a x 2a, tank 4a); surge front vs Martin & Moyce"
-DESCRIPTION_SMALL = "the default: dam_break at a/d0 = 10 (d0 = 1 cm, ~1,000 particles, ~20 s on one CPU core)"
+DESCRIPTION_SMALL = "the default: dam_break at a/d0 = 10 (d0 = 1 cm, 800 water particles, ~25 s on one CPU core)"
 DESCRIPTION_3D = "full 3D dam break (tank width = width); surge front vs Martin & Moyce"
 
 
@@ -98,9 +98,10 @@ class DamBreak3D(DamBreak):
 
 
 class DamBreakSmall(DamBreak):
-    """The default case: ``dam_break`` at a / d0 = 10 (d0 = 1 cm), about 1,000 particles and
-    2,400 steps, which runs in about 20 s on one CPU core and shows the surge front running out
-    along the floor as the column collapses (compared with Martin & Moyce in the run file)."""
+    """The default case: ``dam_break`` at a / d0 = 10 (d0 = 1 cm), 800 water particles (8,780
+    with the walls) and 2,400 steps, which runs in about 25 s on one CPU core and shows the surge
+    front running out along the floor as the column collapses (compared with Martin & Moyce in
+    the run file)."""
 
     name = "dam_break_small"
     description = DESCRIPTION_SMALL
