@@ -11,6 +11,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
+from .memory import check_device, check_lattice
 from .model import KIND_NAMES, Model
 from .state import State
 
@@ -40,6 +41,7 @@ class SceneBuilder:
         from . import runtime
 
         runtime.init()  # quiet unless WARPMPS_VERBOSE
+        self.memory_estimate = 0.0  # bytes of particle arrays on the device, estimated at finalize
         self._x, self._v, self._kind, self._d, self._rho, self._body = [], [], [], [], [], []
         self._rest = []
         self.bodies = []  # per body: dict(mass, inv_inertia, q, v, w, name)
@@ -166,7 +168,9 @@ class SceneBuilder:
         d = self.d0 if d is None else d
         lo = np.asarray(lo, np.float64)
         hi = np.asarray(hi, np.float64)
-        counts = np.maximum(np.round((hi - lo) / d).astype(int), 0)
+        raw = [max(round(float(hi[a] - lo[a]) / d), 0) for a in range(3)]
+        check_lattice(raw, d, "a block of particles")  # before NumPy allocates it
+        counts = np.asarray(raw, dtype=np.int64)
         axes = [lo[a] + (np.arange(counts[a]) + 0.5) * d for a in range(3)]
         g = np.meshgrid(*axes, indexing="ij")
         return np.stack([c.ravel() for c in g], axis=1)
@@ -182,8 +186,9 @@ class SceneBuilder:
         d = self.d0
         lo = np.asarray(lo, np.float64)
         hi = np.asarray(hi, np.float64)
-        n_in = np.round((hi - lo) / d).astype(int)
         layers = wall_layers + dummy_layers
+        check_lattice([round(float(hi[a] - lo[a]) / d) + 2 * layers for a in range(3)], d, "the tank")
+        n_in = np.round((hi - lo) / d).astype(int)
         idx = [np.arange(-layers, n_in[a] + layers) for a in range(3)]
         if open_top:
             idx[2] = np.arange(-layers, n_in[2])
@@ -260,6 +265,7 @@ class SceneBuilder:
         i0 = np.floor((lo - origin) / d).astype(np.int64) - pad
         i1 = np.ceil((hi - origin) / d).astype(np.int64) + pad
         shape3 = tuple(int(v) for v in (i1 - i0))
+        check_lattice(shape3, d, "the solids' bounding box")
         cells = int(np.prod(shape3))
         if cells > 2e8:
             raise ValueError(f"the solids span {shape3} lattice cells at d0 = {d:g} m ({cells:.3g}): allowed up to 2e8; use a larger d0")
@@ -404,6 +410,10 @@ class SceneBuilder:
                 i = int(np.argmax(loose))
                 raise ValueError(f"particle {i} is of a rigid-body kind but belongs to no body (body = {int(body[i])}; "
                                  f"allowed 0..{len(self.bodies) - 1}): add rigid particles with add_body")
+        from . import runtime
+
+        wp_device = runtime.init().get_device(device)
+        self.memory_estimate = check_device(max(capacity or 0, len(x)), self.d0, wp_device, getattr(solver, "neighbor_list_size", 64))
         if overlap_fraction is not None:
             self.check_overlaps(overlap_fraction, device)
         lo, hi = x.min(axis=0), x.max(axis=0)

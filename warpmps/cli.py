@@ -21,12 +21,24 @@ import numpy as np
 from . import scenes
 from .config import ConfigError
 
+# Exit codes (docs/reliability.md)
+EXIT_OK = 0
+EXIT_INTERNAL = 1  # a bug: the traceback is shown
+EXIT_INPUT = 2  # bad input, refused before any work (or an unreadable file)
+EXIT_GUARD = 3  # the guard stopped the run (non-finite values, out of the domain, too fast); outputs up to the last good state
+EXIT_IO = 4  # a write failed during the run (disk full, ...); the last complete checkpoint is intact
+EXIT_BUSY = 5  # the output folder is in use by another run
+EXIT_SIGINT = 130  # interrupted by Ctrl-C: checkpoint written, the restart command printed
+EXIT_SIGTERM = 143  # stopped by SIGTERM: the same
+
 
 def _parser():
     p = argparse.ArgumentParser(prog="warpmps", description="3D MPS simulation of water and drift wood on NVIDIA Warp")
     p.add_argument("--verbose", action="store_true", help="show Warp's own output (banner, module loads, CUDA warnings); also WARPMPS_VERBOSE=1")
+    p.add_argument("--debug", action="store_true", help="show the Python traceback of an interrupt")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS, help="show Warp's own output (also WARPMPS_VERBOSE=1)")
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show the Python traceback of an interrupt")
     sub = p.add_subparsers(dest="command", required=True)
     c = sub.add_parser("cases", help="list the built-in cases, or every parameter of one", parents=[common])
     c.add_argument("case", nargs="?", default=None, help="a case or a scene file (.py): list its parameters with type, default, unit, range")
@@ -34,7 +46,7 @@ def _parser():
     r.add_argument("case", nargs="?", default=None,
                    help=f"a built-in case or a scene file (path/to/scene.py) (default: {scenes.DEFAULT_CASE}, or the case of --restart)")
     r.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
-    r.add_argument("--out", default="out", help="output directory (default: ./out)")
+    r.add_argument("--out", default=None, help="output directory (default: ./out, or beside the run file of --restart)")
     r.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the case's)")
     r.add_argument("--d0", type=float, default=None, help="particle diameter in metres (default: the case's)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a scene or solver parameter (repeatable)")
@@ -62,59 +74,98 @@ def _parser():
 
 
 def parse_sets(items):
-    """``--set KEY=VALUE`` items -> {key: text} (values parsed later by each field's type)."""
+    """``--set KEY=VALUE`` items -> {key: text} (values parsed later by each field's type). A key
+    given twice is refused, naming both values."""
     overrides = {}
     for item in items:
         if "=" not in item:
             raise ConfigError(f"--set {item!r} must be KEY=VALUE")
         k, v = item.split("=", 1)
-        overrides[k.strip()] = v.strip()
+        k, v = k.strip(), v.strip()
+        if k in overrides:
+            raise ConfigError(f"--set {k} is given twice ({k}={overrides[k]} and {k}={v}): give it once")
+        overrides[k] = v
     return overrides
 
 
 def export_usd(args):
+    """``warpmps export-usd RUN.h5``: every failure ends in one ``warpmps: error:`` line."""
+    try:
+        return _export_usd(args)
+    except _UserError as e:
+        return _fail(str(e), e.code)
+
+
+class _UserError(Exception):
+    def __init__(self, msg, code=EXIT_INPUT):
+        super().__init__(msg)
+        self.code = code
+
+
+def _export_usd(args):
     import h5py
 
-    from .io.frames import read_frames
+    from .io.frames import frames_run_id, read_frames
     from .io.usd import UsdWriter
     from .model import KIND_NAMES
 
     if not os.path.exists(args.run):
-        return _fail(f"run file {args.run!r} does not exist")
+        raise _UserError(f"run file {args.run!r} does not exist")
     if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
-        return _fail(f"--fps = {args.fps!r} must be > 0")
+        raise _UserError(f"--fps = {args.fps!r} must be > 0")
     kinds = tuple(k.strip() for k in args.usd_kinds.split(",") if k.strip())
     for k in kinds:
         if k not in KIND_NAMES:
-            return _fail(f"--usd-kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
+            raise _UserError(f"--usd-kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
     codes = [KIND_NAMES[k] for k in kinds]
     stem, _ = os.path.splitext(args.run)
+    if stem.endswith(".frames"):
+        raise _UserError(f"{args.run} is a frames file, not a run file: give the run file {stem[:-len('.frames')]}.h5")
     frames_path = stem + ".frames.h5"
     if not os.path.exists(frames_path):
-        return _fail(f"no particle frames beside {args.run} (expected {frames_path}; run with --frames)")
-    with h5py.File(args.run, "r") as f:
-        if "checkpoint" not in f:
-            return _fail(f"{args.run} holds no checkpoint, which export-usd reads the boundary and body shapes from")
-        g = f["checkpoint"]
-        n = int(g["particle_count"][0])
-        kind = g["particle_kind"][:n]
-        wall = kind == KIND_NAMES["wall"]
-        x = g["particle_x"][:n]
-        d = g["particle_diameter"][:n]
-        body = g["particle_body"][:n]
-        rest = g["particle_rest"][:n]
-        names = json.loads(f["bodies"].attrs["names"]) if "bodies" in f else []
-    times = [t for t, *_ in read_frames(frames_path)]
+        raise _UserError(f"no particle frames beside {args.run} (expected {frames_path}; run with --frames)")
+    try:
+        with h5py.File(args.run, "r") as f:
+            if "checkpoint" not in f or "config" not in f.attrs:
+                raise _UserError(f"{args.run} is not a warpmps run file with a checkpoint (export-usd reads the boundary and body shapes "
+                                 "from it)")
+            run_id = f.attrs.get("run_id")
+            g = f["checkpoint"]
+            n = int(g["particle_count"][0])
+            kind = g["particle_kind"][:n]
+            wall = kind == KIND_NAMES["wall"]
+            x = g["particle_x"][:n]
+            d = g["particle_diameter"][:n]
+            body = g["particle_body"][:n]
+            rest = g["particle_rest"][:n]
+            names = json.loads(f["bodies"].attrs["names"]) if "bodies" in f else []
+    except (OSError, KeyError, ValueError) as e:
+        raise _UserError(f"cannot read the run file {args.run}: {e} (a damaged or partly written file?)") from None
+    try:
+        frames_id = frames_run_id(frames_path)
+        if run_id is not None and frames_id is not None and str(frames_id) != str(run_id):
+            raise _UserError(f"{frames_path} holds the frames of another run (run id {frames_id}, the run file's is {run_id}): "
+                             "it is left from an earlier run; run again with --frames")
+        if run_id is not None and frames_id is None:
+            raise _UserError(f"{frames_path} has no run id: it was not written with {args.run}; run again with --frames")
+        times = [t for t, *_ in read_frames(frames_path)]
+    except _UserError:
+        raise
+    except (OSError, KeyError, ValueError) as e:
+        raise _UserError(f"cannot read the frames file {frames_path}: {e} (a damaged or partly written file?)") from None
     if not times:
-        return _fail(f"{frames_path} holds no frame")
+        raise _UserError(f"{frames_path} holds no frame")
     fps = args.fps or (1.0 / (times[1] - times[0]) if len(times) > 1 else 1.0)
     out = args.out or stem + ".usdc"
-    w = UsdWriter(out, fps, kinds=kinds)
-    w.begin_arrays(x[wall], d[wall], [(nm, rest[body == k], d[body == k]) for k, nm in enumerate(names)])
-    for t, rows, bp, bo in read_frames(frames_path):
-        sel = np.isin(rows["kind"], codes)
-        w.write_arrays(w.frame_of(t), rows["position"][sel], rows["id"][sel], rows["diameter"][sel], rows["velocity"][sel],
-                       {"pressure": rows["pressure"][sel]}, bp, bo)
+    try:
+        w = UsdWriter(out, fps, kinds=kinds, run_id=None if run_id is None else str(run_id))
+        w.begin_arrays(x[wall], d[wall], [(nm, rest[body == k], d[body == k]) for k, nm in enumerate(names)])
+        for t, rows, bp, bo in read_frames(frames_path):
+            sel = np.isin(rows["kind"], codes)
+            w.write_arrays(w.frame_of(t), rows["position"][sel], rows["id"][sel], rows["diameter"][sel], rows["velocity"][sel],
+                           {"pressure": rows["pressure"][sel]}, bp, bo)
+    except OSError as e:
+        raise _UserError(f"cannot write {out}: {e.strerror or e}", EXIT_IO) from None
     print(f"warpmps: wrote {len(times)} frames to {out}", file=sys.stderr)
     return 0
 
@@ -148,18 +199,73 @@ def main(argv=None):
         from . import runtime
 
         runtime.set_verbose(True)
-    if args.command == "export-usd":
-        return export_usd(args)
-    if args.command == "study":
-        from .study import main as study_main
+    debug = getattr(args, "debug", False)
+    try:
+        if args.command == "export-usd":
+            return export_usd(args)
+        if args.command == "study":
+            from .study import main as study_main
 
-        return study_main(args)
-    if args.command == "cases":
-        return list_cases(args.case)
+            return study_main(args)
+        if args.command == "cases":
+            return list_cases(args.case)
+        return run_command(args)
+    except KeyboardInterrupt:  # before or after a run's stepping: nothing half-written (files are replaced atomically)
+        if debug:
+            raise
+        return _fail("interrupted", EXIT_SIGINT)
+
+
+def _estimate_printer(quiet):
+    """After the first batches of steps (at least 2 s of wall time), print once how many steps the
+    run will take and how long; with --quiet only when that is more than an hour."""
+    state = {"done": False}
+
+    def on_batch(sim, t_end):
+        if state["done"] or sim.wall_time + 1e-9 < 0 or sim.steps == 0:
+            return
+        import time as _t
+
+        start = state.setdefault("t0", (_t.perf_counter(), sim.steps, sim.time))
+        wall = _t.perf_counter() - start[0]
+        steps = sim.steps - start[1]
+        if wall < 2.0 or steps < 1:
+            return
+        state["done"] = True
+        per_step = wall / steps
+        dt = max(sim.dt_limit, 1e-30)
+        left_steps = max(t_end - sim.time, 0.0) / dt
+        left = left_steps * per_step
+        if quiet and left < 3600:
+            return
+        print(f"\nwarpmps: estimate: about {left_steps:,.0f} more steps of {dt:.3g} s at {1e3 * per_step:.3g} ms each: "
+              f"{_duration_text(left)} of wall time" + (" (stop with Ctrl-C: the run is checkpointed and can be continued)" if left > 3600 else ""),
+              file=sys.stderr, flush=True)
+
+    return on_batch
+
+
+def _duration_text(s):
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    if s < 3 * 86400:
+        return f"{s / 3600:.1f} h"
+    return f"{s / 86400:.1f} days"
+
+
+def run_command(args):
+    """``warpmps run``: validate everything, take the output folder, build, run, write."""
+    from .memory import human_bytes
 
     # --- validate everything before any work
     try:
         overrides = parse_sets(args.set)
+        for opt, key in (("--d0", "d0"), ("--duration", "duration")):
+            value = getattr(args, key)
+            if value is not None and key in overrides:
+                raise ConfigError(f"{opt} {value:g} and --set {key}={overrides[key]} both give {key}: give it once")
         if args.d0 is not None:
             overrides["d0"] = str(args.d0)
         saved = {}
@@ -170,16 +276,26 @@ def main(argv=None):
                 raise ConfigError("--set and --d0 cannot change a restarted run: it continues with the configuration in its file")
             import h5py
 
+            if args.out is None:
+                args.out = os.path.dirname(os.path.abspath(args.restart))  # continue beside the run file
             try:
                 with h5py.File(args.restart, "r") as f:
+                    if "config" not in f.attrs:
+                        raise ConfigError(f"--restart = {args.restart!r} is not a warpmps run file"
+                                          + (" (it is a frames file: give the run file CASE.h5)" if "frames" in f else ""))
                     if "checkpoint" not in f:
                         raise ConfigError(f"--restart = {args.restart!r} holds no checkpoint")
-                    saved = {k: f.attrs[k] for k in ("case", "usd_fps", "usd_frame_every", "usd_kinds", "usd_fields") if k in f.attrs}
+                    saved = {k: f.attrs[k] for k in ("case", "usd_fps", "usd_frame_every", "usd_kinds", "usd_fields", "outputs_usd",
+                                                     "outputs_frames") if k in f.attrs}
                     from .io.checkpoint import case_from_file
 
                     case = case_from_file(f, changed_scene=args.changed_scene)
             except OSError as e:
-                raise ConfigError(f"--restart = {args.restart!r} cannot be read ({e})") from None
+                raise ConfigError(f"--restart = {args.restart!r} cannot be read ({e}): not a run file, or a damaged one") from None
+            except (KeyError, ValueError) as e:
+                if isinstance(e, ConfigError):
+                    raise
+                raise ConfigError(f"--restart = {args.restart!r} cannot be read ({e}): a damaged run file?") from None
             if args.case is not None and args.case != case.name and not (args.case.endswith(".py") and case.definition is not None):
                 raise ConfigError(f"--restart {args.restart} holds a {case.name!r} run, not {args.case!r}")
             total = case.run.duration if args.duration is None else float(args.duration)
@@ -191,7 +307,13 @@ def main(argv=None):
                 args.fps = float(saved["usd_fps"])
                 args.usd_kinds = str(saved.get("usd_kinds", args.usd_kinds))
                 args.usd_fields = str(saved.get("usd_fields", args.usd_fields))
+            if int(saved.get("outputs_frames", 0)):
+                args.frames = True  # the run wrote frames: keep writing them
+            if "outputs_usd" in saved and not int(saved["outputs_usd"]):
+                args.no_usd = True
         else:
+            if args.out is None:
+                args.out = "out"
             if args.duration is not None:
                 overrides["duration"] = str(args.duration)
             case = scenes.make_case(args.case or scenes.DEFAULT_CASE, overrides, strings=True)
@@ -205,7 +327,7 @@ def main(argv=None):
                 raise ConfigError(f"--device = {args.device!r}: no CUDA device is available here; allowed: cpu")
         usd_kinds = tuple(k.strip() for k in args.usd_kinds.split(",") if k.strip())
         usd_fields = () if args.usd_fields.strip() in ("none", "") else tuple(k.strip() for k in args.usd_fields.split(",") if k.strip())
-        from .recorder import Recorder, check_out_dir, frame_step
+        from .recorder import FolderBusy, Recorder, check_out_dir, frame_step
 
         try:
             recorder = Recorder(args.out, usd=not args.no_usd, fps=args.fps, usd_kinds=usd_kinds, usd_fields=usd_fields, frames=args.frames,
@@ -226,10 +348,26 @@ def main(argv=None):
     except ConfigError as e:
         return _fail(str(e))
 
+    # --- the output folder is this run's from here on (a second run into it refuses)
+    try:
+        recorder.acquire(case.name)
+    except FolderBusy as e:
+        return _fail(str(e), EXIT_BUSY)
+    try:
+        return _run_locked(args, case, total, recorder, human_bytes)
+    finally:
+        recorder.release()
+
+
+def _run_locked(args, case, total, recorder, human_bytes):
     from . import runtime
-    from .simulation import Simulation
+    from .simulation import Interrupted, Simulation
     from .solver import GuardTrip
 
+    if recorder.lock.stale and not args.quiet:
+        st = recorder.lock.stale
+        print(f"warpmps: note: replaced a stale lock of run {st.get('case', '?')!r} (PID {st.get('pid')}, started {st.get('started', '?')}; "
+              "that process is gone)", file=sys.stderr)
     runtime.set_notices(not args.quiet)
     try:
         if args.restart is not None:
@@ -242,17 +380,28 @@ def main(argv=None):
     if args.restart is not None and sim.solver.reached(sim.time, total):
         return _fail(f"--restart: the run is already at t = {sim.time:g} s, at or past --duration = {total:g} s; give a longer --duration")
     if not args.quiet:
-        print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count} particles, d0 = {sim.model.d0:g} m, "
-              f"c = {sim.model.sound_speed:.4g} m/s, to t = {total:g} s", file=sys.stderr)
+        print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count:,} particles (about {human_bytes(sim.memory_estimate)} of device memory), "
+              f"d0 = {sim.model.d0:g} m, c = {sim.model.sound_speed:.4g} m/s, to t = {total:g} s", file=sys.stderr)
+    sim._signals = ("SIGINT", "SIGTERM")  # both stop the run cleanly after whole steps
+    sim.on_batch = _estimate_printer(args.quiet)
     try:
         trip = sim.run(total - sim.time, progress=not args.quiet, raise_on_trip=False, outputs=recorder)
-    except (OSError, ValueError) as e:
-        return _fail(f"the run stopped at t = {sim.time:g} s: {e}; {path} holds the last checkpoint", code=4)
+    except Interrupted as e:
+        again = f"warpmps run --restart {path}" + (f" --duration {total:g}" if args.duration is not None else "")
+        print(f"warpmps: {e.reason}: stopped at t = {e.time:.6g} s (step {e.step}); {path} holds this state. Continue with:\n  {again}",
+              file=sys.stderr)
+        return EXIT_SIGTERM if e.reason == "SIGTERM" else EXIT_SIGINT
+    except OSError as e:
+        return _fail(f"the run stopped at t = {sim.time:g} s: {e}; {path} holds the last complete checkpoint", code=EXIT_IO)
+    except ValueError as e:
+        return _fail(f"the run stopped at t = {sim.time:g} s: {e}; {path} holds the last complete checkpoint", code=EXIT_IO)
     if isinstance(trip, GuardTrip):
         print(f"warpmps: {trip}\nwarpmps: wrote the samples up to the last good state to {path}", file=sys.stderr)
-        return 3
+        return EXIT_GUARD
+    if recorder.replaced and not args.quiet:
+        print(f"warpmps: replaced the files of an earlier {case.name!r} run in {args.out}", file=sys.stderr)
     print(f"warpmps: {sim.steps} steps in {sim.wall_time:.1f} s; wrote {', '.join(recorder.paths)}", file=sys.stderr)
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -22,11 +22,112 @@ the files beside its run file: the USD stage and frames keep what is before the 
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import shutil
+import socket
+import time
+import uuid
 from concurrent.futures import ThreadPoolExecutor
 
 from .config import ConfigError
+
+LOCK_NAME = ".warpmps.lock"
+_HELD = set()  # lock files held by this process (a lock with our PID but not in here is a recycled PID's)
+
+
+class FolderBusy(ConfigError):
+    """Another run owns the output folder (its lock file names the process and host)."""
+
+
+class OutputLock:
+    """``DIR/.warpmps.lock``: one run at a time writes into a folder.
+
+    The lock file holds the owner's PID, host, case and start time as JSON and is created
+    atomically (O_EXCL). A lock left by a process of this host that no longer runs is stale: it is
+    replaced, and :attr:`stale` says whose it was. A live owner, or an owner on another host (whose
+    process cannot be checked from here), refuses the folder with :class:`FolderBusy`.
+    """
+
+    def __init__(self, folder, case="?"):
+        self.path = os.path.join(os.fspath(folder), LOCK_NAME)
+        self.case = case
+        self.stale = None  # the owner of a stale lock that was replaced
+        self.held = False
+
+    def acquire(self):
+        if self.held:
+            return self
+        me = {"pid": os.getpid(), "host": socket.gethostname(), "case": self.case, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                owner = self._owner()
+                if owner is None or self._alive(owner, self.path):
+                    who = "an unreadable lock" if owner is None else (f"run {owner.get('case', '?')!r} (PID {owner.get('pid')} on "
+                                                                     f"{owner.get('host')}, started {owner.get('started', '?')})")
+                    raise FolderBusy(f"--out = {os.path.dirname(self.path)!r} is in use by {who}: wait for it to end, give another --out, "
+                                     f"or remove {self.path} if that run is gone") from None
+                self.stale = owner
+                try:
+                    os.remove(self.path)
+                except FileNotFoundError:
+                    pass
+                continue
+            with os.fdopen(fd, "w") as f:
+                json.dump(me, f)
+            self.held = True
+            _HELD.add(os.path.abspath(self.path))
+            return self
+        raise FolderBusy(f"cannot take the lock {self.path}: it keeps reappearing")
+
+    def _owner(self):
+        try:
+            with open(self.path) as f:
+                return json.load(f)
+        except (OSError, ValueError):
+            return None
+
+    @staticmethod
+    def _alive(owner, path):
+        if owner.get("host") != socket.gethostname():
+            return True  # another machine's process: cannot be checked, so it counts as running
+        try:
+            pid = int(owner.get("pid"))
+        except (TypeError, ValueError):
+            return True
+        if pid == os.getpid():
+            return os.path.abspath(path) in _HELD
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+    def release(self):
+        if self.held:
+            self.held = False
+            _HELD.discard(os.path.abspath(self.path))
+            try:
+                os.remove(self.path)
+            except FileNotFoundError:
+                pass
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
+
+
+def run_files(stem):
+    """The files a run with this stem (``DIR/NAME``) writes."""
+    return [stem + ".h5", stem + ".usdc", stem + ".usd_frames", stem + ".frames.h5"]
 
 
 def frame_step(output_interval, fps=None):
@@ -41,6 +142,17 @@ def frame_step(output_interval, fps=None):
         raise ConfigError(f"fps = {fps:g}: a frame must be a whole number of output intervals ({output_interval:g} s); allowed: "
                           f"{1.0 / output_interval:g} / k for k = 1, 2, 3, ...")
     return fps, int(round(k))
+
+
+def _stored_run_id(path):
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            rid = f.attrs.get("run_id")
+    except OSError:
+        return None
+    return None if rid is None else str(rid)
 
 
 def check_out_dir(path, label="--out"):
@@ -92,7 +204,22 @@ class Recorder:
         self.frames = bool(frames)
         self.checkpoint_interval = checkpoint_interval
         self.paths = []
+        self.replaced = []  # files of an earlier run with this name, removed when this run started
+        self.lock = None
         self._open = False
+
+    def acquire(self, sim_or_case_name):
+        """Take the output folder's lock now (``open`` takes it if not yet held): a CLI run
+        refuses a busy folder before it builds anything. Raises FolderBusy."""
+        check_out_dir(self.out, "out")
+        name = getattr(getattr(sim_or_case_name, "case", None), "name", sim_or_case_name)
+        if self.lock is None:
+            self.lock = OutputLock(self.out, str(name))
+        return self.lock.acquire()
+
+    def release(self):
+        if self.lock is not None:
+            self.lock.release()
 
     def stem(self, sim):
         return os.path.join(self.out, self.name or sim.case.name)
@@ -102,22 +229,45 @@ class Recorder:
         return self._path
 
     def open(self, sim, t_end):
-        """Prepare the files for a run of sim to t_end (s): write (or resume) the first frame."""
-        check_out_dir(self.out, "out")
+        """Prepare the files for a run of sim to t_end (s): take the folder's lock, replace the
+        files of an earlier run of the same name (a fresh run) or resume them (a restarted one),
+        and write the first frame."""
+        self.acquire(sim)
+        try:
+            self._open_files(sim, t_end)
+        except BaseException:
+            self.release()
+            raise
+
+    def _open_files(self, sim, t_end):
         stem = self.stem(sim)
         self._path = stem + ".h5"
         interval = sim.case.run.output_interval
         self._interval = interval
         self._fps, self._per_frame = frame_step(interval, self.fps)
         resume = getattr(sim, "restarted_from", None) is not None and os.path.exists(stem + ".h5")
+        if resume:
+            run_id = _stored_run_id(stem + ".h5") or uuid.uuid4().hex
+            if not self.frames and os.path.exists(stem + ".frames.h5"):
+                self.frames = True  # the run wrote frames: keep writing them, not a file cut at the interrupt
+        else:
+            run_id = uuid.uuid4().hex
+            self.replaced = [p for p in run_files(stem) if os.path.lexists(p)]
+            for p in self.replaced:  # an earlier run's files are replaced as a whole, never mixed with this run's
+                if os.path.isdir(p) and not os.path.islink(p):
+                    shutil.rmtree(p)
+                else:
+                    os.remove(p)
         sim.attrs.update({"usd_fps": self._fps, "usd_frame_every": self._per_frame, "usd_kinds": ",".join(self.usd_kinds),
-                          "usd_fields": ",".join(self.usd_fields)})
+                          "usd_fields": ",".join(self.usd_fields), "run_id": run_id, "outputs_usd": int(self.usd),
+                          "outputs_frames": int(self.frames)})
+        self.run_id = run_id
         self._usd = self._frames = None
         self.paths = [self._path]
         if self.usd:
             from .io.usd import UsdWriter
 
-            self._usd = UsdWriter(stem + ".usdc", self._fps, kinds=self.usd_kinds, fields=self.usd_fields)
+            self._usd = UsdWriter(stem + ".usdc", self._fps, kinds=self.usd_kinds, fields=self.usd_fields, run_id=run_id)
             if resume:
                 self._usd.resume(sim)
             else:
@@ -127,7 +277,7 @@ class Recorder:
         if self.frames:
             from .io.frames import FrameWriter
 
-            self._frames = FrameWriter(stem + ".frames.h5")
+            self._frames = FrameWriter(stem + ".frames.h5", run_id=run_id)
             if resume:
                 self._frames.resume(sim.time)
             else:
@@ -159,16 +309,21 @@ class Recorder:
             sim.write(self._path, status="running")
             self._last_checkpoint = sim.time
 
-    def close(self, sim, write=True):
-        """Finish the frames and write the final run file (``write=False``: only finish)."""
+    def close(self, sim, write=True, status=None):
+        """Finish the frames and write the final run file (``write=False``: only finish; the
+        last checkpoint stands), then release the folder. ``status``: the run file's status
+        attribute (None: complete)."""
         if not self._open:
             return
         self._open = False
         try:
-            self._settle(block=True)
+            try:
+                self._settle(block=True)
+            finally:
+                self._writer.shutdown(wait=True)
+                if self._frames is not None:
+                    self._frames.close()
+            if write:
+                sim.write(self._path, status=status)
         finally:
-            self._writer.shutdown(wait=True)
-            if self._frames is not None:
-                self._frames.close()
-        if write:
-            sim.write(self._path)
+            self.release()

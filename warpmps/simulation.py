@@ -11,27 +11,84 @@
 from __future__ import annotations
 
 import math
+import numbers
 import time as _time
 
 import numpy as np
 import warp as wp
 
 from . import scenes
-from .config import Case
+from .config import Case, ConfigError
 from .model import KIND_NAMES
 from . import runtime
 from .progress import ProgressBar
 from .solver import GuardTrip, Solver
 
 
+class Interrupted(KeyboardInterrupt):
+    """A run stopped early by a signal (SIGINT: Ctrl-C, or SIGTERM) or ``request_stop``, after
+    whole steps, with its outputs written for the state it stopped at."""
+
+    def __init__(self, reason, time, step, run_file=None):
+        self.reason, self.time, self.step, self.run_file = reason, time, step, run_file
+        where = f"; {run_file} holds this state" if run_file else ""
+        super().__init__(f"interrupted ({reason}) at t = {time:.6g} s, step {step}{where}")
+
+
+class _stop_on_signals:
+    """While a run is in progress (in the main thread), the first of ``signals`` asks it to stop
+    cleanly after whole steps; a second SIGINT interrupts at once (KeyboardInterrupt)."""
+
+    def __init__(self, sim, signals):
+        self.sim, self.names, self.saved = sim, signals, {}
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        for name in self.names:
+            num = getattr(signal, name, None)
+            if num is None:
+                continue
+            try:
+                self.saved[num] = signal.signal(num, self._handler)
+            except (ValueError, OSError):  # not allowed here (an embedded interpreter)
+                pass
+        return self
+
+    def _handler(self, num, frame):
+        import signal
+
+        name = signal.Signals(num).name
+        if self.sim._stop_reason is not None and num == signal.SIGINT:
+            raise KeyboardInterrupt  # a second Ctrl-C: stop now (the last checkpoint stands)
+        self.sim.request_stop(name)
+
+    def __exit__(self, *exc):
+        import signal
+
+        for num, old in self.saved.items():
+            signal.signal(num, old)
+        return False
+
+
 def resolve_device(device):
-    """'cpu', 'cuda', 'cuda:N' or None (CUDA when present, else CPU) -> a Warp device."""
+    """'cpu', 'cuda', 'cuda:N', a Warp device or None (CUDA when present, else CPU) -> a Warp
+    device. A device that is not present here raises ConfigError listing the ones that are."""
     runtime.init()
     if device is None:
         return wp.get_device("cuda:0" if wp.is_cuda_available() else "cpu")
+    if isinstance(device, wp.Device):
+        return device
     if device == "cuda" and not wp.is_cuda_available():
-        raise ValueError("device = 'cuda' was asked for but no CUDA device is available: use 'cpu'")
-    return wp.get_device("cuda:0" if device == "cuda" else device)
+        raise ConfigError("device = 'cuda' was asked for but no CUDA device is available: use 'cpu'")
+    available = [d.alias for d in wp.get_devices()]  # 'cpu', then 'cuda:N' present
+    name = "cuda:0" if device == "cuda" else device
+    if not isinstance(name, str) or name not in available:
+        raise ConfigError(f"device = {device!r} is not available here: allowed {', '.join(map(repr, available))}")
+    return wp.get_device(name)
 
 
 class Simulation:
@@ -46,9 +103,9 @@ class Simulation:
 
     def __init__(self, case=scenes.DEFAULT_CASE, device=None, **overrides):
         if not isinstance(case, Case):
-            case = scenes.make_case(case, overrides)
+            case = scenes.make_case(case, overrides)  # case = None raises ConfigError naming the choices
         elif overrides:
-            raise ValueError("pass overrides with a case name or a Scene, or build the Case with make_case")
+            raise ConfigError("pass overrides with a case name or a Scene, or build the Case with make_case")
         self.case = case
         self.device = resolve_device(device)
         runtime.load_kernels(self.device)  # compiled once per machine, with a word when it takes a while
@@ -60,6 +117,7 @@ class Simulation:
         self.body_fates = setup.body_fates
         self.body_shapes = setup.body_shapes
         self.solids = setup.solids
+        self.memory_estimate = setup.memory_estimate  # bytes of particle arrays on the device (estimated before allocation)
         self._compact = bool(setup.post_stages)  # particles come and go: compact the arrays at each sample
         self.series = {"time": []}
         self.series_meta = {"time": {"units": "s", "attrs": {}}}
@@ -71,6 +129,10 @@ class Simulation:
         self.wall_time = 0.0
         self.stopped = None  # the GuardTrip that stopped the run, if any
         self.restarted_from = None  # the run file this simulation was restarted from
+        self.interrupted = None  # why the last run stopped early (a signal's name), if it did
+        self._stop_reason = None
+        self._signals = ("SIGINT",)  # signals that run() turns into a clean stop (the CLI adds SIGTERM)
+        self.on_batch = None  # callable(sim, t_end) after each batch of steps (the CLI's run-time estimate)
         self.output_index = 0  # samples taken after the initial one (output time k = k * output_interval)
         self._sample()
 
@@ -135,6 +197,9 @@ class Simulation:
     # ------------------------------------------------------------------ running
     def step(self, n: int = 1):
         """Advance n time steps (no diagnostics sampled). Raises GuardTrip on a trip."""
+        if not isinstance(n, numbers.Integral) or isinstance(n, (bool, np.bool_)) or n < 1:
+            raise ConfigError(f"n = {n!r} is not a number of steps: allowed an int >= 1")
+        n = int(n)
         self.solver.time_end.fill_(math.inf)
         t0 = _time.perf_counter()
         try:
@@ -181,8 +246,11 @@ class Simulation:
         :class:`warpmps.Recorder` that writes the run file, USD stage and frames as the CLI does
         (its final run file is written at the end, also after a guard trip)."""
         duration = self.case.run.duration if duration is None else duration
-        if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 1e-9):
-            raise ValueError(f"duration = {duration!r} is out of range: allowed [1e-09, inf) s")
+        if not isinstance(duration, numbers.Real) or isinstance(duration, (bool, np.bool_)):
+            raise ConfigError(f"duration = {duration!r} must be a number of seconds > 0 (simulated time; None: the case's)")
+        duration = float(duration)
+        if not (math.isfinite(duration) and duration >= 1e-9):
+            raise ConfigError(f"duration = {duration!r} is out of range: allowed [1e-09, inf) s")
         interval = self.case.run.output_interval
         t_start = self.time
         t_end = t_start + duration
@@ -195,8 +263,13 @@ class Simulation:
                 if user_cb is not None:
                     user_cb(sim)
         try:
-            result = self._run(t_start, t_end, interval, progress, raise_on_trip, on_output)
-        except GuardTrip:
+            with _stop_on_signals(self, self._signals):
+                result = self._run(t_start, t_end, interval, progress, raise_on_trip, on_output)
+            if self.interrupted is not None:  # stopped between steps by a signal: the outputs hold this state
+                if outputs is not None:
+                    outputs.close(self, status="interrupted")
+                raise Interrupted(self.interrupted, self.time, self.steps, outputs.run_file if outputs is not None else None)
+        except (GuardTrip, Interrupted):
             if outputs is not None:
                 outputs.close(self)  # the samples up to the last good state
             raise
@@ -212,19 +285,33 @@ class Simulation:
         bar = ProgressBar(t_end, label=self.case.name, start=t_start, enabled=progress)
         t0 = _time.perf_counter()
         try:
-            progress_cb = (lambda t, n: bar.update(t, self.steps, self.dt_limit)) if progress else None
+            def after_batch(t, n):
+                if progress:
+                    bar.update(t, self.steps, self.dt_limit)
+                if self.on_batch is not None:
+                    self.on_batch(self, t_end)
+
+            progress_cb = after_batch if progress or self.on_batch is not None else None
+            self.interrupted = None
             while not self.solver.reached(self.time, t_end):
                 target = (self.output_index + 1) * interval
                 if self.solver.reached(self.time, target):  # already there (a run that ended between output times)
                     self.output_index += 1
                     continue
                 target = min(target, t_end)
-                self.solver.advance_to(target, on_progress=progress_cb)
-                if self.solver.reached(self.time, (self.output_index + 1) * interval):
+                self.solver.advance_to(target, on_progress=progress_cb, should_stop=self._stop_requested)
+                at_output = self.solver.reached(self.time, (self.output_index + 1) * interval)
+                if self._stop_reason is not None and not (at_output or self.solver.reached(self.time, t_end)):
+                    self.interrupted = self._stop_reason  # between output times: no sample, the checkpoint holds the state
+                    break
+                if at_output:
                     self.output_index += 1
                 self._sample()
                 if on_output is not None:
                     on_output(self)
+                if self._stop_reason is not None and not self.solver.reached(self.time, t_end):
+                    self.interrupted = self._stop_reason
+                    break
         except GuardTrip as trip:
             self.stopped = trip
             bar.close(f"stopped: {trip}")
@@ -235,8 +322,19 @@ class Simulation:
         finally:
             if self.stopped is None:
                 self.wall_time += _time.perf_counter() - t0
-        bar.close()
+        bar.close(f"interrupted ({self.interrupted}) at t = {self.time:.6g} s, step {self.steps}" if self.interrupted else None)
+        self._stop_reason = None
         return None
+
+    # ------------------------------------------------------------------ interrupts
+    def request_stop(self, reason="stop requested"):
+        """Ask a running ``run`` to stop after the current batch of whole steps (safe from a
+        signal handler or another thread): the outputs are written for that state and ``run``
+        raises :class:`Interrupted`, from which ``Simulation.restart`` continues bit for bit."""
+        self._stop_reason = str(reason)
+
+    def _stop_requested(self):
+        return self._stop_reason is not None
 
     def series_array(self, name):
         return np.asarray(self.series[name])

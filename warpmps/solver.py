@@ -344,8 +344,9 @@ class Solver:
         """Whether the clock t (s) has reached target (s); the clock lands on output times exactly."""
         return t >= target - 1e-12 * max(1.0, abs(target))
 
-    def advance_to(self, t_target, max_steps=None, on_progress=None):
-        """Step until the clock reaches t_target (s). Raises GuardTrip on a guard trip."""
+    def advance_to(self, t_target, max_steps=None, on_progress=None, should_stop=None):
+        """Step until the clock reaches t_target (s), or until ``should_stop()`` says so between
+        batches of steps (an interrupt: whole steps only). Raises GuardTrip on a guard trip."""
         s = self.state
         self.time_end.fill_(float(t_target))
         taken = 0
@@ -369,6 +370,8 @@ class Solver:
             taken += n
             if on_progress is not None:
                 on_progress(float(s.time.numpy()[0]), int(s.step.numpy()[0]) - step0)
+            if should_stop is not None and should_stop():
+                break
         self.check_guard()
 
     def run_steps(self, n):

@@ -13,7 +13,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 import warpmps  # noqa: E402
 from warpmps.validation import dam_break_front_error, martin_moyce  # noqa: E402

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from ..config import Case, ConfigError, RunConfig, SolverConfig, field_types, parse_value
+from ..config import Case, ConfigError, RunConfig, SolverConfig, check_types, field_types, parse_value
 from ..scene import Scene, as_scene, load_scene_file
 from .bridge import BRIDGE, BRIDGE_SMALL
 from .dam_break import DAM_BREAK, DAM_BREAK_3D, DAM_BREAK_SMALL
@@ -34,6 +34,7 @@ class Setup:
     body_fates: object = None  # callable(sim) -> one string per body, written as /bodies/fate
     body_shapes: list = None  # per body (rest offsets [N, 3] m, diameters [N] m), for bodies without particles at the start
     solids: dict = field(default_factory=dict)  # name -> (id_lo, id_hi) of the named solids
+    memory_estimate: float = 0.0  # bytes of the particle arrays on the device (warpmps.memory)
 
 
 CASES: dict = {s.name: s for s in (DAM_BREAK_SMALL, HYDROSTATIC, DAM_BREAK, DAM_BREAK_3D, FLOATING_LOG, LOG_DROP, FRICTION_SLIDE, BRIDGE, BRIDGE_SMALL)}
@@ -84,6 +85,9 @@ def make_case(scene, overrides: dict | None = None, strings: bool = False, **kwa
         overrides / kwargs: values for scene parameters (e.g. ``d0``), solver settings (e.g.
             ``sound_speed``, ``beta``) or run settings (``duration``, ``output_interval``), by key.
         strings: values are text (from ``--set KEY=VALUE``) and are parsed by the field's type.
+            Otherwise no text is parsed: every value must be of its field's type (a bool field takes
+            True / False, an int field an int, a float field a number, numpy scalars included), else
+            ConfigError.
     """
     sc = resolve_scene(scene)
     name = sc.name
@@ -99,6 +103,9 @@ def make_case(scene, overrides: dict | None = None, strings: bool = False, **kwa
         else:
             allowed = sorted(set().union(*[set(t) for t in keys.values()]))
             raise ConfigError(f"unknown parameter {key!r} for case {name!r}: allowed keys are {', '.join(allowed)}")
+    # types first, by the fields' annotations (a user's Params checks only its ranges): bools are
+    # bools, ints ints, numpy scalars become Python numbers; SolverConfig / RunConfig check their own
+    groups["scene"] = check_types(sc.Params, groups["scene"])
     try:
         params = sc.Params(**groups["scene"])
     except TypeError as e:  # a Params without a default for some field
@@ -128,4 +135,4 @@ def build(case: Case, device):
     model, state = b.finalize(case.solver, case.solver.sound_speed, device, capacity=b.capacity, domain_margin=b.domain_margin)
     names = [bd["name"] for bd in b.bodies]
     return Setup(model, state, list(b.diagnostics), dict(b.attrs), body_names=names, post_stages=[e.stage for e in b.emitters],
-                 body_fates=b.fates, body_shapes=b.body_shapes, solids=dict(b.solids))
+                 body_fates=b.fates, body_shapes=b.body_shapes, solids=dict(b.solids), memory_estimate=b.memory_estimate)

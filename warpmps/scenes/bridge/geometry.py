@@ -7,6 +7,7 @@ import numpy as np
 
 from ...config import ConfigError
 from ...geometry import Box
+from ...memory import check_lattice
 
 def _lattice_height(value, d):
     return max(1, int(round(value / d))) * d
@@ -53,6 +54,7 @@ def classify(g: Geometry, p):
     y_lo = -(g.road_w if g.road_w > 0 else 0.0) - layers * d
     y_hi = g.W + (g.road_w if g.road_w > 0 else 0.0) + layers * d
     z_top = max(g.up_wall, g.bank + g.parapet, g.deck_z0 + g.deck_t) + layers * d
+    check_lattice([(g.L + g.fall + g.buffer + layers * d) / d, (y_hi - y_lo) / d, (z_top + layers * d) / d], d, "the bridge scene")
     xs = -g.buffer - layers * d + (np.arange(int(round((g.L + g.fall + g.buffer + layers * d) / d))) + 0.5) * d
     ys = y_lo + (np.arange(int(round((y_hi - y_lo) / d))) + 0.5) * d
     zs = -layers * d + (np.arange(int(round((z_top + layers * d) / d))) + 0.5) * d

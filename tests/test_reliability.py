@@ -1,0 +1,309 @@
+"""Reliability (issue 17): two runs and one folder, stale files, restart beside its file,
+interrupts, sizes refused before allocation, duplicated keys, export-usd's errors. Each test
+reproduces the reported failure and asserts the new behaviour (exit codes: docs/reliability.md)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import tracemalloc
+
+import h5py
+import numpy as np
+import pytest
+
+import warpmps
+from warpmps import cli
+
+CASE = "dam_break_small"
+
+
+def warpmps_cmd(*args):
+    return [sys.executable, "-m", "warpmps", *args]
+
+
+def run_cli(*args, cwd=None, timeout=600):
+    return subprocess.run(warpmps_cmd(*args), capture_output=True, text=True, cwd=cwd, timeout=timeout)
+
+
+def error_line(r):
+    """The one line a failure ends with; no traceback for a user error."""
+    assert "Traceback" not in r.stderr, r.stderr
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert lines and lines[-1].startswith("warpmps: error: "), r.stderr
+    return lines[-1]
+
+
+def checkpoint_of(path):
+    with h5py.File(path, "r") as f:
+        g = f["checkpoint"]
+        return {k: g[k][...] for k in ("particle_x", "particle_v", "particle_id")}, {k: f[f"series/{k}"][...] for k in f["series"]}, dict(f.attrs)
+
+
+def wait_for(cond, timeout=120.0, what="a condition"):
+    t0 = time.time()
+    while not cond():
+        if time.time() - t0 > timeout:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+@pytest.fixture(scope="module")
+def solo(tmp_path_factory):
+    """One uninterrupted, unshared run (0.1 s, no USD) that the concurrent and interrupted runs
+    are compared with: CPU runs are deterministic, so their final files must be bit-identical."""
+    out = tmp_path_factory.mktemp("solo")
+    r = run_cli("run", CASE, "--duration", "0.1", "--no-usd", "--quiet", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out / f"{CASE}.h5"
+
+
+def test_second_run_into_a_busy_folder_refuses_and_the_first_is_intact(tmp_path, solo):
+    out = tmp_path / "out"
+    first = subprocess.Popen(warpmps_cmd("run", CASE, "--duration", "0.1", "--no-usd", "--quiet", "--out", str(out)),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: (out / ".warpmps.lock").exists(), what="the first run's lock")
+        t0 = time.time()
+        second = run_cli("run", CASE, "--duration", "0.1", "--no-usd", "--quiet", "--out", str(out))
+        assert second.returncode == cli.EXIT_BUSY
+        line = error_line(second)
+        assert f"PID {first.pid}" in line and socket.gethostname() in line and "in use" in line
+        assert time.time() - t0 < 60  # refused before building anything (no run of its own)
+        _, err = first.communicate(timeout=600)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert first.returncode == 0, err
+    assert not (out / ".warpmps.lock").exists()  # released at the end
+    got, series, _ = checkpoint_of(out / f"{CASE}.h5")
+    want, want_series, _ = checkpoint_of(solo)
+    for k in want:
+        assert np.array_equal(got[k], want[k]), k
+    for k in want_series:
+        assert np.array_equal(series[k], want_series[k]), k
+
+
+def test_stale_lock_is_replaced_and_reported(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()  # a PID of this host that no longer runs
+    (out / ".warpmps.lock").write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname(), "case": "old", "started": "then"}))
+    r = run_cli("run", CASE, "--duration", "0.005", "--no-usd", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert f"stale lock of run 'old' (PID {dead.pid}" in r.stderr
+    assert not (out / ".warpmps.lock").exists()
+    # a lock from another host cannot be checked from here: refused, naming it
+    (out / ".warpmps.lock").write_text(json.dumps({"pid": 1, "host": "elsewhere.example", "case": "far", "started": "then"}))
+    r = run_cli("run", CASE, "--duration", "0.005", "--no-usd", "--out", str(out))
+    assert r.returncode == cli.EXIT_BUSY and "elsewhere.example" in error_line(r)
+
+
+def test_api_recorder_takes_the_lock(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    busy = warpmps.recorder.OutputLock(out, "other")
+    with busy:
+        sim = warpmps.Simulation(CASE, device="cpu")
+        with pytest.raises(warpmps.ConfigError, match="in use by run 'other'"):
+            sim.run(0.005, outputs=warpmps.Recorder(out, usd=False))
+    sim.run(0.005, outputs=warpmps.Recorder(out, usd=False))  # free again
+    assert (out / f"{CASE}.h5").exists() and not (out / ".warpmps.lock").exists()
+
+
+def test_stale_files_of_an_earlier_run_are_replaced_not_mixed(tmp_path):
+    out = tmp_path / "out"
+    r = run_cli("run", CASE, "--duration", "0.01", "--frames", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert (out / f"{CASE}.frames.h5").exists()
+    r = run_cli("run", CASE, "--duration", "0.005", "--no-usd", "--out", str(out))  # no --frames, no USD this time
+    assert r.returncode == 0, r.stderr
+    assert "replaced the files of an earlier" in r.stderr
+    assert not (out / f"{CASE}.frames.h5").exists() and not (out / f"{CASE}.usdc").exists() and not (out / f"{CASE}.usd_frames").exists()
+    e = run_cli("export-usd", str(out / f"{CASE}.h5"))
+    assert e.returncode == cli.EXIT_INPUT and "no particle frames" in error_line(e)
+
+
+def test_export_usd_refuses_frames_of_another_run(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out, dur in ((a, "0.01"), (b, "0.0075")):
+        r = run_cli("run", CASE, "--duration", dur, "--frames", "--no-usd", "--quiet", "--out", str(out))
+        assert r.returncode == 0, r.stderr
+    shutil.copy(b / f"{CASE}.frames.h5", a / f"{CASE}.frames.h5")  # a stale frames file from another run
+    e = run_cli("export-usd", str(a / f"{CASE}.h5"))
+    assert e.returncode == cli.EXIT_INPUT
+    line = error_line(e)
+    assert "another run" in line and f"{CASE}.frames.h5" in line
+    ok = run_cli("export-usd", str(b / f"{CASE}.h5"))  # its own frames: exported
+    assert ok.returncode == 0, ok.stderr and (b / f"{CASE}.usdc").exists()
+
+
+def test_restart_continues_beside_its_run_file(tmp_path):
+    out, elsewhere = tmp_path / "run", tmp_path / "cwd"
+    elsewhere.mkdir()
+    r = run_cli("run", CASE, "--duration", "0.01", "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    r = run_cli("run", "--restart", str(out / f"{CASE}.h5"), "--duration", "0.02", "--quiet", cwd=elsewhere)
+    assert r.returncode == 0, r.stderr
+    assert not (elsewhere / "out").exists()  # nothing written to ./out
+    with h5py.File(out / f"{CASE}.h5") as f:
+        assert f.attrs["status"] == "completed" and f["series/time"][-1] == pytest.approx(0.02)
+    assert str(out / f"{CASE}.usdc") in r.stderr
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, cli.EXIT_SIGINT), (signal.SIGTERM, cli.EXIT_SIGTERM)], ids=["SIGINT", "SIGTERM"])
+def test_interrupt_checkpoints_and_restart_is_bit_identical(tmp_path, solo, sig, code):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(warpmps_cmd("run", CASE, "--duration", "0.1", "--no-usd", "--out", str(out)), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        # wait until it is stepping: its progress line shows t > 0
+        buf = []
+
+        def stepping():
+            ch = proc.stderr.read(1)
+            if not ch:
+                raise AssertionError("the run ended before it was interrupted: " + "".join(buf))
+            buf.append(ch)
+            return "step " in "".join(buf[-400:])
+
+        wait_for(stepping, what="the run to be stepping")
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = "".join(buf) + err
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    restart_line = err.strip().splitlines()[-1].strip()
+    assert restart_line == f"warpmps run --restart {out / (CASE + '.h5')} --duration 0.1"
+    with h5py.File(out / f"{CASE}.h5") as f:
+        assert f.attrs["status"] == "interrupted"
+        t_stop = float(f["checkpoint"].attrs["time"])
+    assert 0 < t_stop < 0.1
+    if sig == signal.SIGTERM:
+        return  # the restart's bit-identity is checked once, after SIGINT
+    r = subprocess.run(warpmps_cmd(*restart_line.split()[1:], "--quiet"), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    got, series, attrs = checkpoint_of(out / f"{CASE}.h5")
+    want, want_series, _ = checkpoint_of(solo)
+    assert attrs["status"] == "completed"
+    for k in want:
+        assert np.array_equal(got[k], want[k]), k
+    for k in want_series:
+        assert np.array_equal(series[k], want_series[k]), k
+
+
+def test_a_run_of_days_says_so_and_stops_cleanly(tmp_path):
+    """sound_speed = 1e5 m/s makes dt 2e-8 s: the estimate is printed even with --quiet (more than
+    an hour), and Ctrl-C then stops it with the restart line."""
+    proc = subprocess.Popen(warpmps_cmd("run", CASE, "--set", "sound_speed=1e5", "--quiet", "--no-usd", "--out", str(tmp_path)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = ""
+        t0 = time.time()
+        while "estimate" not in line:
+            line = proc.stderr.readline()
+            assert line or proc.poll() is None, "the run ended without an estimate"
+            assert time.time() - t0 < 120
+        assert "more steps" in line and ("h of wall time" in line or "days of wall time" in line)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == cli.EXIT_SIGINT and "warpmps run --restart" in err
+
+
+def test_too_fine_d0_is_refused_before_allocating(tmp_path):
+    """--d0 1e-9 used to fail after 25 s in NumPy ("Unable to allocate 568 PiB"): the lattice is
+    counted before it is built, and the message gives the largest d0 that fits."""
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    try:
+        with pytest.raises(warpmps.ConfigError, match=r"d0 = 1e-09 m is too fine.*largest d0 that fits is about") as e:
+            warpmps.Simulation("dam_break", device="cpu", d0=1e-9)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    elapsed = time.perf_counter() - t0
+    assert peak < 50e6, peak  # no large allocation was attempted (tracemalloc sees NumPy's)
+    assert elapsed < 5.0  # the issue's bound: refused at once, not after building
+    largest = float(str(e.value).rsplit("about", 1)[1].split()[0])
+    assert 1e-5 < largest < 0.005  # a d0 that fits this machine, finer than the case's own
+    r = run_cli("run", "dam_break", "--d0", "1e-9", "--out", str(tmp_path))
+    assert r.returncode == cli.EXIT_INPUT and "too fine" in error_line(r)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--set", "beta=2", "--set", "beta=0.9"], ["beta", "twice", "beta=2", "beta=0.9"]),
+    (["--d0", "0.02", "--set", "d0=0.03"], ["--d0 0.02", "--set d0=0.03", "once"]),
+    (["--duration", "0.1", "--set", "duration=0.2"], ["--duration 0.1", "--set duration=0.2"]),
+], ids=["set-twice", "d0-twice", "duration-twice"])
+def test_duplicated_keys_are_refused(tmp_path, args, words):
+    r = run_cli("run", CASE, *args, "--out", str(tmp_path / "o"))
+    assert r.returncode == cli.EXIT_INPUT
+    line = error_line(r)
+    for w in words:
+        assert w in line, line
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.fixture(scope="module")
+def frames_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("frames_run")
+    r = run_cli("run", CASE, "--duration", "0.01", "--frames", "--no-usd", "--quiet", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _corrupt(src, dst, at=0.5, n=4096):
+    data = bytearray(src.read_bytes())
+    i = int(len(data) * at)
+    data[i:i + n] = bytes((b ^ 0xFF) for b in data[i:i + n])
+    dst.write_bytes(bytes(data))
+
+
+def test_export_usd_errors_are_one_line(tmp_path, frames_run):
+    run_file, frames = frames_run / f"{CASE}.h5", frames_run / f"{CASE}.frames.h5"
+    # a corrupt frames file
+    d = tmp_path / "corrupt_frames"
+    d.mkdir()
+    shutil.copy(run_file, d / run_file.name)
+    (d / frames.name).write_bytes(b"not an HDF5 file" * 100)
+    r = run_cli("export-usd", str(d / run_file.name))
+    assert r.returncode == cli.EXIT_INPUT and f"cannot read the frames file {d / frames.name}" in error_line(r)
+    # a destination that cannot be written (its folder is a file)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    r = run_cli("export-usd", str(run_file), "--out", str(blocker / "x.usdc"))
+    assert r.returncode == cli.EXIT_IO and f"cannot write {blocker / 'x.usdc'}" in error_line(r)
+    # a bit-flipped run file is refused naming it
+    d = tmp_path / "flipped"
+    d.mkdir()
+    _corrupt(run_file, d / run_file.name, at=0.0, n=64)
+    shutil.copy(frames, d / frames.name)
+    r = run_cli("export-usd", str(d / run_file.name))
+    assert r.returncode == cli.EXIT_INPUT and str(d / run_file.name) in error_line(r)
+    # a frames file given where a run file is expected
+    r = run_cli("export-usd", str(frames))
+    assert r.returncode == cli.EXIT_INPUT and "frames file, not a run file" in error_line(r)
+
+
+def test_restart_from_a_frames_file_says_not_a_run_file(tmp_path, frames_run):
+    frames = frames_run / f"{CASE}.frames.h5"
+    r = run_cli("run", "--restart", str(frames), "--out", str(tmp_path))
+    assert r.returncode == cli.EXIT_INPUT
+    line = error_line(r)
+    assert "not a warpmps run file" in line and "frames file" in line
+    flipped = tmp_path / "flipped.h5"
+    _corrupt(frames_run / f"{CASE}.h5", flipped, at=0.0, n=64)
+    r = run_cli("run", "--restart", str(flipped), "--out", str(tmp_path))
+    assert r.returncode == cli.EXIT_INPUT and str(flipped) in error_line(r)

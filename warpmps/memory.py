@@ -1,0 +1,98 @@
+"""Size estimates made before anything large is allocated.
+
+A scene's lattices are counted before NumPy builds them, and its particle arrays before Warp
+allocates them; a scene that cannot fit is refused with the estimate and the largest d0 that
+would fit (the particle count goes as d0^-3), instead of failing minutes later inside NumPy or
+Warp. The figures per particle are measured (docs/performance.md: 455-489 B per particle on the
+GPU with the default 64-slot neighbour list).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from .config import ConfigError
+
+HOST_BYTES_PER_LATTICE_POINT = 120
+"""Host memory while a scene is built, per lattice point (float64 positions, their meshgrid
+copies, masks and classification)."""
+
+DEVICE_BASE_BYTES_PER_PARTICLE = 200
+"""Device memory per particle slot without the neighbour list (positions, velocities, predicted
+state, pressure, number density, kinds, diameters, ids, bodies, grid and scratch)."""
+
+USABLE_FRACTION = 0.85
+"""Of the memory available, what a run may plan to use."""
+
+
+def human_bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB", "EB"):
+        if abs(n) < 1000 or unit == "EB":
+            return f"{n:.3g} {unit}"
+        n /= 1000.0
+    return f"{n:.3g} EB"
+
+
+def host_available() -> int:
+    """Host memory available now (bytes): MemAvailable from /proc/meminfo, else physical pages."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62  # unknown: do not refuse
+
+
+def device_bytes_per_particle(neighbor_list_size: int = 64) -> int:
+    """Device bytes per particle slot: the base arrays and the neighbour list (int32 slots, a
+    count and the build positions)."""
+    return DEVICE_BASE_BYTES_PER_PARTICLE + 4 * int(neighbor_list_size) + 16
+
+
+def largest_d0(d0: float, need: float, available: float, dims: int = 3) -> float:
+    """The d0 at which ``need`` (which goes as d0^-dims) fits ``available``."""
+    return d0 * (need / max(available, 1.0)) ** (1.0 / max(dims, 1))
+
+
+def check_lattice(counts, d0: float, what: str = "the scene"):
+    """Refuse a lattice of ``counts`` points per axis that would not fit host memory, before it is
+    built. Counts are Python ints or floats (they may be astronomically large)."""
+    n = 1
+    for c in counts:
+        n *= max(int(c), 0) if math.isfinite(c) else float("inf")
+    # axes with few cells are layers of a fixed count (a quasi-2D slab, wall layers): the count
+    # goes as d0^-dims over the others
+    dims = sum(1 for c in counts if not math.isfinite(c) or c >= 16)
+    need = float(n) * HOST_BYTES_PER_LATTICE_POINT
+    avail = USABLE_FRACTION * host_available()
+    if need > avail:
+        raise ConfigError(f"d0 = {d0:g} m is too fine: {what} would be a lattice of {float(n):.3g} points, about {human_bytes(need)} of "
+                          f"host memory while it is built, and {human_bytes(avail)} can be used here; the largest d0 that fits is about "
+                          f"{largest_d0(d0, need, avail, dims):.3g} m")
+    return n
+
+
+def device_available(device) -> int:
+    """Free memory of a Warp device (bytes); for the CPU, the host's."""
+    if getattr(device, "is_cuda", False):
+        free = getattr(device, "free_memory", None)
+        if free:
+            return int(free)
+    return host_available()
+
+
+def check_device(capacity: int, d0: float, device, neighbor_list_size: int = 64):
+    """Refuse particle arrays of ``capacity`` slots that would not fit the device; returns the
+    estimate (bytes)."""
+    need = float(capacity) * device_bytes_per_particle(neighbor_list_size)
+    avail = USABLE_FRACTION * device_available(device)
+    if need > avail:
+        raise ConfigError(f"d0 = {d0:g} m is too fine for {device}: {capacity:,} particle slots need about {human_bytes(need)} and "
+                          f"{human_bytes(avail)} can be used; the largest d0 that fits is about {largest_d0(d0, need, avail):.3g} m")
+    return need
