@@ -80,6 +80,7 @@ def test_compile_notice_says_what_and_how_long(monkeypatch, capsys):
         return real(*a, **k)
 
     monkeypatch.setattr(runtime, "_loaded", set())
+    monkeypatch.setattr(runtime, "_notices", True)
     monkeypatch.setattr(wp, "load_module", slow)
     elapsed = runtime.load_kernels("cpu")
     err = capsys.readouterr().err

@@ -307,3 +307,17 @@ def test_restart_from_a_frames_file_says_not_a_run_file(tmp_path, frames_run):
     _corrupt(frames_run / f"{CASE}.h5", flipped, at=0.0, n=64)
     r = run_cli("run", "--restart", str(flipped), "--out", str(tmp_path))
     assert r.returncode == cli.EXIT_INPUT and str(flipped) in error_line(r)
+
+
+def test_scene_too_large_for_the_device_is_refused_before_allocation(monkeypatch):
+    """With 50 MB free on the device, the dam break at a/d0 = 20 (30,080 particles, about 14 MB of
+    particle arrays at 472 B each with the 64-slot neighbour list) fits; at a/d0 = 40 (about
+    200,000 particles, 96 MB) it does not, and the refusal gives the estimate and the largest d0 that fits."""
+    from warpmps import memory
+
+    monkeypatch.setattr(memory, "device_available", lambda device: 50_000_000)
+    sim = warpmps.Simulation("dam_break", device="cpu")
+    assert sim.memory_estimate == pytest.approx(sim.model.capacity * memory.device_bytes_per_particle(64))
+    with pytest.raises(warpmps.ConfigError, match=r"d0 = 0.0025 m is too fine for cpu: .* particle slots need about .* MB and 42.5 MB can "
+                       r"be used; the largest d0 that fits is about"):
+        warpmps.Simulation("dam_break", device="cpu", d0=0.0025)

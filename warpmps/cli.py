@@ -353,10 +353,16 @@ def run_command(args):
         recorder.acquire(case.name)
     except FolderBusy as e:
         return _fail(str(e), EXIT_BUSY)
+    except OSError as e:
+        return _fail(f"{e.strerror or e}; nothing was run", EXIT_IO)
+    from . import runtime
+
+    notices = runtime._notices
     try:
         return _run_locked(args, case, total, recorder, human_bytes)
     finally:
         recorder.release()
+        runtime.set_notices(notices)  # main() called from Python leaves the process as it found it
 
 
 def _run_locked(args, case, total, recorder, human_bytes):
@@ -391,10 +397,9 @@ def _run_locked(args, case, total, recorder, human_bytes):
         print(f"warpmps: {e.reason}: stopped at t = {e.time:.6g} s (step {e.step}); {path} holds this state. Continue with:\n  {again}",
               file=sys.stderr)
         return EXIT_SIGTERM if e.reason == "SIGTERM" else EXIT_SIGINT
-    except OSError as e:
-        return _fail(f"the run stopped at t = {sim.time:g} s: {e}; {path} holds the last complete checkpoint", code=EXIT_IO)
-    except ValueError as e:
-        return _fail(f"the run stopped at t = {sim.time:g} s: {e}; {path} holds the last complete checkpoint", code=EXIT_IO)
+    except (OSError, ValueError) as e:
+        held = f"; {path} holds the last complete checkpoint" if os.path.exists(path) and "intact" not in str(e) else ""
+        return _fail(f"the run stopped at t = {sim.time:g} s: {e}{held}", code=EXIT_IO)
     if isinstance(trip, GuardTrip):
         print(f"warpmps: {trip}\nwarpmps: wrote the samples up to the last good state to {path}", file=sys.stderr)
         return EXIT_GUARD

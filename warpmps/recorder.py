@@ -76,8 +76,15 @@ class OutputLock:
                 except FileNotFoundError:
                     pass
                 continue
-            with os.fdopen(fd, "w") as f:
-                json.dump(me, f)
+            try:
+                with os.fdopen(fd, "w") as f:
+                    json.dump(me, f)
+            except OSError as e:  # e.g. no space left for the lock's few bytes: leave no empty lock behind
+                try:
+                    os.remove(self.path)
+                except OSError:
+                    pass
+                raise OSError(e.errno, f"cannot write the lock file {self.path}: {e.strerror or e}") from None
             self.held = True
             _HELD.add(os.path.abspath(self.path))
             return self

@@ -9,7 +9,13 @@ and ``/frames/body_position`` [F, K, 3], ``/frames/body_orientation`` [F, K, 4] 
 The file is written in HDF5's single-writer/multiple-reader mode and flushed after every frame,
 so a run that is killed leaves a file that SWMR readers (``h5py.File(path, "r", swmr=True)``, as
 :func:`read_frames` does) open, holding every whole frame (``offset`` and ``time`` are extended
-last). A restart rebuilds the file from such a read.
+last). A restart rebuilds the file from such a read. The root attribute ``run_id`` (when given)
+names the run (:func:`frames_run_id`).
+
+A failed write (a full disk) raises an ``OSError`` (:class:`warpmps.io.hdf5.OutputWriteError`, with
+the errno) naming the file; the writer then closes the file without writing any more to it (so no
+HDF5 object is left open on it) and refuses later frames. The file is left as a killed run leaves
+it: the frames flushed before open with :func:`read_frames`.
 """
 
 from __future__ import annotations
@@ -22,32 +28,111 @@ import numpy as np
 
 from ..model import KIND_NAMES
 from . import ensure_parent
+from .hdf5 import OutputWriteError, remove_quietly, write_error
+
+
+def _discard_writes(f):
+    """Point the descriptor HDF5 writes ``f`` through at a scratch file in memory, so that what it
+    still holds (its caches, written when each object closes) goes nowhere and closing never fails
+    on a full disk; the file on disk keeps what reached it before."""
+    if os.name != "posix":
+        return
+    try:
+        fd = f.id.get_vfd_handle()
+    except Exception:
+        return
+    if not isinstance(fd, int) or fd <= 2:
+        return
+    try:
+        sink = os.memfd_create("warpmps-discarded") if hasattr(os, "memfd_create") else os.open(os.devnull, os.O_RDWR)
+    except OSError:
+        sink = os.open(os.devnull, os.O_RDWR)
+    try:
+        os.dup2(sink, fd)
+    finally:
+        os.close(sink)
 
 
 class FrameWriter:
-    def __init__(self, path, kinds=None):
+    """Appends frames to ``path``. kinds: the particle kinds written (None: all); run_id: a string
+    stored as the root attribute ``run_id`` (None: none)."""
+
+    def __init__(self, path, kinds=None, run_id=None):
         self.path = os.fspath(path)
         self.kinds = None if kinds is None else [KIND_NAMES[k] for k in kinds]
+        self.run_id = None if run_id is None else str(run_id)
         self.f = None
+        self.failed = None  # the OSError that stopped the writer
+        self._ds = {}  # the open datasets: each stays open, so HDF5 writes its data at flush, where a failure is seen
+        self._count = 0  # frames flushed
+        self._file = self.path  # the file written: path, or its rebuild during resume()
+        self._note = None  # what a failure leaves, when not the frames flushed
+
+    def _check(self):
+        if self.failed is not None:
+            raise OutputWriteError(self.failed.errno, f"{self.path} is no longer written after a failed write: {self.failed}",
+                                   self.path) from self.failed
+
+    def _fail(self, exc, created=False):
+        """After a failed write: close the file without writing more to it, mark the writer failed,
+        and return the OSError to raise (a file holding no frame, or a rebuild, is removed)."""
+        f = self.f
+        if f is not None:
+            _discard_writes(f)
+            try:
+                f.close()  # closes every object of the file, the open datasets included
+            except Exception:
+                pass
+        self.f, self._ds = None, {}
+        empty = created or self._count == 0  # a file holding no frame is not left behind
+        if self._note is not None:
+            note = self._note
+        elif empty:
+            note = "no frame was written"
+        else:
+            note = f"it keeps the {self._count} frame{'' if self._count == 1 else 's'} written before"
+        if empty or self._file != self.path:
+            remove_quietly(self._file)
+        self.failed = write_error(exc, self.path, note)
+        return self.failed
+
+    def _open_datasets(self):
+        g = self.f["frames"]
+        self._ds = {name: g[name] for name in g}
+        self._ds[""] = g  # kept open too: no object of the file closes before the file does
+        self._count = max(0, len(self._ds["offset"]) - 1)
 
     def _create(self, n_bodies):
-        f = h5py.File(ensure_parent(self.path), "w", libver="latest")
-        g = f.create_group("frames")
+        try:
+            self.f = h5py.File(ensure_parent(self._file), "w", libver="latest")
+            self._build(self.f, n_bodies)
+        except Exception as e:
+            raise self._fail(e, created=True) from e
+
+    def _build(self, f, n_bodies):
+        if self.run_id is not None:
+            f.attrs["run_id"] = self.run_id
+        # every object created is kept until the file closes: one dropped here would be closed by
+        # h5py's dealloc, whose failed write on a full disk is only printed and breaks HDF5's state
+        ds = self._ds = {"": f.create_group("frames")}
+        g = ds[""]
         g.attrs["kinds"] = json.dumps(KIND_NAMES)
         opts = dict(compression="gzip", compression_opts=1)
-        g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
-        g.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
+        ds["time"] = g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+        ds["offset"] = g.create_dataset("offset", data=np.zeros(1, np.int64), maxshape=(None,), chunks=(1024,))
         for name, width, dtype in (("position", 3, "f4"), ("velocity", 3, "f4"), ("id", 0, "i4"), ("diameter", 0, "f4"), ("kind", 0, "i1"),
                                    ("pressure", 0, "f4")):
             shape, maxshape, chunks = ((0, width), (None, width), (65536, width)) if width else ((0,), (None,), (65536,))
-            g.create_dataset(name, shape=shape, maxshape=maxshape, dtype=dtype, chunks=chunks, **opts)
+            ds[name] = g.create_dataset(name, shape=shape, maxshape=maxshape, dtype=dtype, chunks=chunks, **opts)
         if n_bodies:
-            g.create_dataset("body_position", shape=(0, n_bodies, 3), maxshape=(None, n_bodies, 3), dtype="f8", chunks=(64, n_bodies, 3))
-            g.create_dataset("body_orientation", shape=(0, n_bodies, 4), maxshape=(None, n_bodies, 4), dtype="f8", chunks=(64, n_bodies, 4))
+            ds["body_position"] = g.create_dataset("body_position", shape=(0, n_bodies, 3), maxshape=(None, n_bodies, 3), dtype="f8",
+                                                   chunks=(64, n_bodies, 3))
+            ds["body_orientation"] = g.create_dataset("body_orientation", shape=(0, n_bodies, 4), maxshape=(None, n_bodies, 4), dtype="f8",
+                                                      chunks=(64, n_bodies, 4))
         for name, unit in (("time", "s"), ("position", "m"), ("velocity", "m/s"), ("diameter", "m"), ("pressure", "Pa")):
-            g[name].attrs["units"] = unit
+            ds[name].attrs["units"] = unit
+        self._count = 0
         f.swmr_mode = True
-        self.f = f
 
     def write(self, sim):
         self.write_snapshot(self.snapshot(sim))
@@ -65,12 +150,21 @@ class FrameWriter:
 
     def write_snapshot(self, snap):
         time_, rows, bp, bo, n_bodies = snap
+        self._check()
         if self.f is None:
             self._create(n_bodies)
         self._append(time_, rows, bp, bo)
 
     def _append(self, time_, rows, body_position, body_orientation):
-        g = self.f["frames"]
+        self._check()
+        try:
+            self._append_open(time_, rows, body_position, body_orientation)
+        except Exception as e:
+            raise self._fail(e) from e
+        self._count += 1
+
+    def _append_open(self, time_, rows, body_position, body_orientation):
+        g = self._ds
         start = int(g["offset"][-1])
         end = start + len(rows["position"])
         for name, data in rows.items():
@@ -82,6 +176,7 @@ class FrameWriter:
                 ds = g[name]
                 ds.resize(ds.shape[0] + 1, axis=0)
                 ds[-1] = val
+        self.f.flush()  # the rows on disk before the frame is counted: a failed flush leaves time and offset as they were
         ds = g["time"]
         ds.resize(ds.shape[0] + 1, axis=0)
         ds[-1] = time_
@@ -96,30 +191,68 @@ class FrameWriter:
         if not os.path.exists(self.path):
             return
         kept = [fr for fr in read_frames(self.path) if fr[0] <= t + 1e-9 * max(1.0, abs(t))]
-        final = self.path
-        self.path = final + ".tmp"
+        if self.run_id is None:  # the restarted run keeps its id
+            self.run_id = frames_run_id(self.path)
+        self._file = self.path + ".tmp"
+        self._note = "the frames file before the restart is intact"
         try:
             for time_, rows, bp, bo in kept:
                 if self.f is None:
                     self._create(0 if bp is None else len(bp))
                 self._append(time_, rows, bp, bo)
             if self.f is not None:
-                self.f.close()
-                self.f = None
-                os.replace(self.path, final)
+                self._close()
+                try:
+                    os.replace(self._file, self.path)
+                except OSError as e:
+                    raise self._fail(e) from e
         finally:
-            if os.path.exists(self.path):
-                os.remove(self.path)
-            self.path = final
+            if os.path.exists(self._file):
+                remove_quietly(self._file)
+            self._file, self._note = self.path, None
         if kept:
-            f = h5py.File(self.path, "a", libver="latest")
-            f.swmr_mode = True
-            self.f = f
+            try:
+                self.f = h5py.File(self.path, "a", libver="latest")
+                self._open_datasets()
+                self.f.swmr_mode = True
+            except Exception as e:
+                raise self._fail(e) from e
+
+    def _close(self):
+        """Close the file; a failed close (its last data not written) fails the writer."""
+        if self.f is None:
+            return
+        try:
+            self.f.close()
+        except Exception as e:
+            raise self._fail(e) from e
+        self.f, self._ds = None, {}
 
     def close(self):
-        if self.f is not None:
-            self.f.close()
-            self.f = None
+        """Flush and close the file (an OSError naming it when that fails; nothing to do after a failure)."""
+        self._close()
+
+
+def frames_run_id(path):
+    """The run id stored in the frames file ``path`` (its root attribute ``run_id``), or None."""
+    with h5py.File(path, "r", libver="latest", swmr=True) as f:
+        rid = f.attrs.get("run_id")
+    if rid is None:
+        return None
+    return rid.decode() if isinstance(rid, bytes) else str(rid)
+
+
+def _whole_frames(t, off, rows, body_rows=None):
+    """How many frames are whole: a write that failed part-way (a full disk) can leave ``time`` or
+    ``offset`` longer than what was written into them (values 0); the frames end before the first
+    whose time goes back or whose rows are not there."""
+    nf = min(len(t), len(off) - 1)
+    if body_rows is not None:
+        nf = min(nf, body_rows)
+    for k in range(nf):
+        if not (off[k] <= off[k + 1] <= rows and np.isfinite(t[k]) and (k == 0 or t[k] >= t[k - 1])):
+            return k
+    return nf
 
 
 def read_frames(path):
@@ -128,7 +261,8 @@ def read_frames(path):
         g = f["frames"]
         t = g["time"][...]
         off = g["offset"][...]
-        nf = min(len(t), len(off) - 1)
+        nf = _whole_frames(t, off, min(len(g[name]) for name in ("position", "velocity", "id", "diameter", "kind", "pressure")),
+                           len(g["body_position"]) if "body_position" in g else None)
         for k in range(nf):
             a, b = int(off[k]), int(off[k + 1])
             rows = {name: g[name][a:b] for name in ("position", "velocity", "id", "diameter", "kind", "pressure")}

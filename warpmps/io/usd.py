@@ -19,16 +19,24 @@ the stage as USD value clips, and ``CASE.usdc`` is rewritten (atomically: writte
 renamed) after each frame, so memory does not grow with the run and a killed run leaves a stage
 holding every whole frame written so far. ``snapshot`` copies a frame off the device and
 ``write_arrays`` writes it, so the CLI writes frames on a background thread while the run goes on. The particle count may change between frames: ``ids``
-and ``widths`` are written with every sample.
+and ``widths`` are written with every sample. The stage's ``customLayerData`` holds the run id
+(``warpmps_run_id``) when one is given.
+
+Every file is written beside its target (``.tmp_*``) and renamed, so a failed write (a full disk)
+leaves no half-written file: it raises an ``OSError`` (:class:`warpmps.io.hdf5.OutputWriteError`,
+with the errno, also for pxr's ``Tf.ErrorException``) naming the file, and the stage keeps the
+frames written before.
 """
 
 from __future__ import annotations
 
 import os
+import traceback
 
 import numpy as np
 
 from ..model import KIND_NAMES
+from .hdf5 import remove_quietly, write_error
 
 
 def _pxr():
@@ -38,6 +46,21 @@ def _pxr():
 
 
 FIELDS = {"pressure": ("particle_p", "Pa"), "number_density": ("particle_n", "1")}
+RUN_ID_KEY = "warpmps_run_id"  # the stage's customLayerData key of the run id
+
+
+def _saved(ok, path):
+    """pxr's Save and Export return False (without raising) on some failures."""
+    if not ok:
+        raise OSError(f"USD could not save {path}")
+
+
+def stage_run_id(path):
+    """The run id stored in the stage ``path`` (customLayerData ``warpmps_run_id``), or None."""
+    _, Sdf, _, _, _ = _pxr()
+    layer = Sdf.Layer.OpenAsAnonymous(os.fspath(path))
+    rid = None if layer is None else layer.customLayerData.get(RUN_ID_KEY)
+    return None if rid is None else str(rid)
 
 
 def check_options(kinds, fields, kinds_label="kinds", fields_label="fields"):
@@ -56,9 +79,10 @@ def check_options(kinds, fields, kinds_label="kinds", fields_label="fields"):
 class UsdWriter:
     """Writes one frame at a time. Args: path (``.usdc`` or ``.usda``), fps (frames per second),
     kinds (particle kinds shown as water points), fields (primvars: ``pressure``,
-    ``number_density``)."""
+    ``number_density``), run_id (a string stored in the stage's customLayerData as
+    ``warpmps_run_id``; None: none)."""
 
-    def __init__(self, path, fps, kinds=("fluid",), fields=("pressure",)):
+    def __init__(self, path, fps, kinds=("fluid",), fields=("pressure",), run_id=None):
         if not (isinstance(fps, (int, float)) and fps > 0):
             raise ValueError(f"fps = {fps!r} must be > 0")
         check_options(kinds, fields)
@@ -70,6 +94,22 @@ class UsdWriter:
         self.dir = stem + ".usd_frames"
         self.frames = []  # frame numbers written
         self.body_names = []
+        self.run_id = None if run_id is None else str(run_id)
+
+    def _commit(self, write, tmp, final, note=None):
+        """write(tmp) writes a file through pxr, then tmp is renamed over final. A failure removes tmp
+        and raises an OSError naming final (pxr's Tf.ErrorException included)."""
+        try:
+            write(tmp)
+            os.replace(tmp, final)
+        except (OSError, RuntimeError) as e:  # Tf.ErrorException is a RuntimeError
+            traceback.clear_frames(e.__traceback__)  # the failed write's layers go now, not with the exception
+            remove_quietly(tmp)
+            raise write_error(e, final, note) from e
+
+    def _kept(self):
+        n = len(self.frames)
+        return f"the stage keeps the {n} frame{'' if n == 1 else 's'} written before" if n else None
 
     # ------------------------------------------------------------------ from a Simulation
     def frame_of(self, t):
@@ -120,6 +160,11 @@ class UsdWriter:
         import glob
 
         self.body_names = list(sim.body_names) if sim.model.body_count else []
+        if self.run_id is None and os.path.exists(self.path):  # the restarted run keeps its id
+            try:
+                self.run_id = stage_run_id(self.path)
+            except Exception:
+                pass
         if not os.path.exists(os.path.join(self.dir, "static.usdc")):
             self.begin(sim)
         now = self.frame_of(sim.time)
@@ -142,10 +187,17 @@ class UsdWriter:
         """bodies: [(name, rest offsets [N, 3], diameters [N])]. slope_angle (rad): a scene in a
         channel frame (x along a bed sloping down by this angle) is shown rotated back to the
         world by a rotation about y on /World."""
-        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
-        os.makedirs(self.dir, exist_ok=True)
+        try:
+            os.makedirs(self.dir, exist_ok=True)
+        except OSError as e:
+            raise write_error(e, self.dir) from e
         self.body_names = [b[0] for b in bodies]
-        st = Usd.Stage.CreateNew(os.path.join(self.dir, "static.usdc"))
+        self._commit(lambda tmp: self._static_layer(tmp, boundary_x, boundary_d, bodies, slope_angle), os.path.join(self.dir, ".tmp_static.usdc"),
+                     os.path.join(self.dir, "static.usdc"))
+
+    def _static_layer(self, path, boundary_x, boundary_d, bodies, slope_angle):
+        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
+        st = Usd.Stage.CreateNew(path)
         world = UsdGeom.Xform.Define(st, "/World")
         if slope_angle:
             world.AddRotateYOp().Set(float(np.degrees(slope_angle)))
@@ -168,15 +220,23 @@ class UsdWriter:
         pv = UsdGeom.PrimvarsAPI(water.GetPrim())
         for fld in self.fields:  # declared here: value clips give values, not attributes
             pv.CreatePrimvar(fld, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
-        st.GetRootLayer().Save()
+        _saved(st.GetRootLayer().Save(), path)
 
     def write_arrays(self, frame, x, ids, widths, velocities, fields, body_position=None, body_orientation=None, body_visible=None):
-        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
         if self.frames and frame <= self.frames[-1]:
             raise ValueError(f"frame {frame} is not after the last frame written ({self.frames[-1]})")
         name = os.path.join(self.dir, f"frame_{frame:06d}.usdc")
         tmp = os.path.join(self.dir, f".tmp_frame_{frame:06d}.usdc")
-        st = Usd.Stage.CreateNew(tmp)
+        self._commit(lambda p: self._frame_layer(p, frame, x, ids, widths, velocities, fields, body_position, body_orientation, body_visible),
+                     tmp, name, self._kept())
+        self.frames.append(frame)
+        if len(self.frames) == 1 or not os.path.exists(os.path.join(self.dir, "manifest.usda")):
+            self._write_manifest(name)
+        self._write_stage()
+
+    def _frame_layer(self, path, frame, x, ids, widths, velocities, fields, body_position, body_orientation, body_visible):
+        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
+        st = Usd.Stage.CreateNew(path)
         t = Usd.TimeCode(frame)
         pts = UsdGeom.Points.Define(st, "/World/Water")
         pts.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(x, np.float32)), t)
@@ -196,26 +256,21 @@ class UsdWriter:
                 prim.CreateAttribute("xformOp:orient", Sdf.ValueTypeNames.Quatf).Set(Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2])), t)
                 if body_visible is not None:
                     prim.CreateAttribute("visibility", Sdf.ValueTypeNames.Token).Set("inherited" if body_visible[k] else "invisible", t)
-        st.GetRootLayer().Save()
-        del st
-        os.replace(tmp, name)
-        self.frames.append(frame)
-        if len(self.frames) == 1 or not os.path.exists(os.path.join(self.dir, "manifest.usda")):
-            self._write_manifest(name)
-        self._write_stage()
+        _saved(st.GetRootLayer().Save(), path)
 
     def _write_manifest(self, frame_layer):
         Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
         manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([Sdf.Layer.FindOrOpen(frame_layer)], "/World")
         tmp = os.path.join(self.dir, ".tmp_manifest.usda")
-        manifest.Export(tmp)
-        os.replace(tmp, os.path.join(self.dir, "manifest.usda"))
+        self._commit(lambda p: _saved(manifest.Export(p), p), tmp, os.path.join(self.dir, "manifest.usda"))
 
     def _write_stage(self):
-        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
         tmp = self.path + ".tmp" + os.path.splitext(self.path)[1]
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        remove_quietly(tmp)  # left by a killed run
+        self._commit(self._stage_layer, tmp, self.path, "the previous stage is intact" if os.path.exists(self.path) else None)
+
+    def _stage_layer(self, tmp):
+        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
         layer = Sdf.Layer.CreateNew(tmp)
         st = Usd.Stage.Open(layer)
         rel = os.path.basename(self.dir)
@@ -234,6 +289,6 @@ class UsdWriter:
         clips.SetClipManifestAssetPath(Sdf.AssetPath(f"./{rel}/manifest.usda"))
         clips.SetClipActive(Vt.Vec2dArray([Gf.Vec2d(f, k) for k, f in enumerate(self.frames)]))
         clips.SetClipTimes(Vt.Vec2dArray([Gf.Vec2d(f, f) for f in self.frames]))
-        layer.Save()
-        del st, layer
-        os.replace(tmp, self.path)
+        if self.run_id is not None:
+            layer.customLayerData = {RUN_ID_KEY: self.run_id}
+        _saved(layer.Save(), tmp)
