@@ -42,8 +42,9 @@ def main():
     args = ap.parse_args()
     if args.no_graphs:
         Solver.uses_graphs = property(lambda self: False)
-    sets = parse_sets(args.set)
-    a, b = (warpmps.Simulation("dam_break", device=args.device, d0=0.02, reorder_interval=0, **sets) for _ in range(2))
+    sets = parse_sets(args.set)  # text: make_case(strings=True) parses it by each field's type
+    case = warpmps.make_case("dam_break", dict({"d0": 0.02, "reorder_interval": 0}, **sets), strings=True)
+    a, b = (warpmps.Simulation(case, device=args.device) for _ in range(2))
     if args.mode == "solo":
         hist = {}
         for s in (a, b):

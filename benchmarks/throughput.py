@@ -68,15 +68,13 @@ def main():
     args = ap.parse_args()
     rows = []
     from warpmps.cli import parse_sets
+    from warpmps.config import parse_value
+    from warpmps.scenes import allowed_keys
 
-    overrides = {}
-    for k, v in parse_sets(args.set).items():
-        for cast in (int, float, str):
-            try:
-                overrides[k] = cast(v)
-                break
-            except ValueError:
-                pass
+    # each --set text parsed by its field's type (a bool from true/false, a tuple from 0,0,-9.81);
+    # an unknown key is passed on, and make_case refuses it naming the allowed keys
+    keys = {k: t for group in allowed_keys(args.case).values() for k, t in group.items()}
+    overrides = {k: parse_value(k, v, keys[k]) if k in keys else v for k, v in parse_sets(args.set).items()}
     sizes = args.particles if args.case == "dam_break_3d" else [None]
     for n, frac in [(n, f) for n in sizes for f in args.cell_fraction]:
         if n is None:

@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import threading
 import types
 import math
+import numbers
 import typing
 from dataclasses import dataclass, field, fields
+
+import numpy as np
 
 # Largest fixed time step accepted, as a multiple of d0 / c: explicit pressure is stable for
 # dt <= C d0 / c with C about 0.1-0.25 (BRIEF section 3); beyond 0.25 we refuse.
@@ -59,7 +63,7 @@ def range_text(lo=None, hi=None, lo_open=False, hi_open=False) -> str:
 def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
     """Raise ConfigError unless lo (<|<=) value (<|<=) hi, naming the parameter and the range."""
     _record(name, ("range", lo, hi, lo_open, hi_open))
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not _is_real(value) or not math.isfinite(value):
         raise ConfigError(f"{name} = {value!r} must be a finite number")
     bad = (lo is not None and (value <= lo if lo_open else value < lo)) or (
         hi is not None and (value >= hi if hi_open else value > hi)
@@ -72,6 +76,141 @@ def check_choice(name, value, choices):
     _record(name, ("choice", tuple(choices)))
     if value not in choices:
         raise ConfigError(f"{name} = {value!r} is not allowed: choose one of {', '.join(map(repr, choices))}")
+
+
+# ---------------------------------------------------------------------------------- types
+
+def _is_bool(value) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def _is_real(value) -> bool:
+    """A real number (Python or numpy int or float), not a bool."""
+    return isinstance(value, numbers.Real) and not _is_bool(value)
+
+
+def _resolve(annotation):
+    return annotation if not isinstance(annotation, str) else eval(annotation, vars(typing))  # noqa: S307
+
+
+def _allowed_text(ann) -> str:
+    """What a value of the annotation may be, in words (for the messages)."""
+    origin, args = typing.get_origin(ann), typing.get_args(ann)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_allowed_text(a) for a in args)
+    if ann is type(None):
+        return "None"
+    if ann is bool:
+        return "a bool (True or False)"
+    if ann is int:
+        return "an int"
+    if ann is float:
+        return "a number"
+    if ann is str:
+        return "a string"
+    if ann is tuple:
+        return "a tuple or list of numbers"
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a tuple or list, each {_allowed_text(args[0])}"
+        return f"a tuple or list of {len(args)} values ({', '.join(_allowed_text(a) for a in args)})"
+    if origin is typing.Literal:
+        return "one of " + ", ".join(map(repr, args))
+    return getattr(ann, "__name__", str(ann))
+
+
+class _Mismatch(Exception):
+    pass
+
+
+def _convert(value, ann):
+    """``value`` as a value of the annotation ``ann`` (numpy scalars as Python numbers), or raise
+    _Mismatch. Annotations other than bool, int, float, str, tuple (bare, tuple[X, ...],
+    tuple[X, Y, Z]), Literal and unions (Optional) of them are not checked."""
+    origin, args = typing.get_origin(ann), typing.get_args(ann)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        for a in args:  # exact types first: an int stays an int in ``int | float``
+            if a is not type(None):
+                try:
+                    return _convert(value, a)
+                except _Mismatch:
+                    pass
+        raise _Mismatch
+    if ann is type(None):
+        if value is None:
+            return None
+        raise _Mismatch
+    if ann is bool:
+        if _is_bool(value):
+            return bool(value)
+        raise _Mismatch
+    if ann is int:
+        if isinstance(value, numbers.Integral) and not _is_bool(value):
+            return int(value)
+        raise _Mismatch
+    if ann is float:
+        if not _is_real(value):
+            raise _Mismatch
+        if type(value) in (int, float):
+            return value
+        if isinstance(value, numbers.Integral):
+            return int(value)
+        if isinstance(value, np.floating) and value.dtype.itemsize < 8:
+            return float(str(value))  # np.float32(0.025) is 0.025 (its shortest text), not 0.0250000004
+        return float(value)
+    if ann is str:
+        if isinstance(value, str):
+            return str(value)
+        raise _Mismatch
+    if ann is tuple or origin is tuple:
+        if isinstance(value, np.ndarray) and value.ndim == 1:
+            value = value.tolist()
+        if not isinstance(value, (tuple, list)):
+            raise _Mismatch
+        if ann is tuple:  # a bare tuple holds numbers (how parse_value reads one from text)
+            return tuple(_convert(v, float) for v in value)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0]) for v in value)
+        if len(args) != len(value):
+            raise _Mismatch
+        return tuple(_convert(v, a) for v, a in zip(value, args))
+    if origin is typing.Literal:
+        if value in args:
+            return value
+        raise _Mismatch
+    return value
+
+
+def check_type(name, value, annotation):
+    """``value`` checked against the field's annotation and converted (numpy scalars to Python
+    int / float, a list or 1-D array for a tuple to a tuple); raise ConfigError naming the
+    parameter, the value and what is allowed. No text is parsed: a string is a value only of a
+    str field (text from the command line goes through :func:`parse_value` first)."""
+    ann = _resolve(annotation)
+    try:
+        return _convert(value, ann)
+    except _Mismatch:
+        raise ConfigError(f"{name} = {value!r} has the wrong type ({type(value).__name__}): allowed {_allowed_text(ann)}") from None
+
+
+def check_types(cls, values: dict) -> dict:
+    """The ``values`` (field name -> value) of the dataclass ``cls`` checked against its field
+    annotations (:func:`check_type`), converted; keys that are not fields are passed through."""
+    hints = _field_types_cached(cls)
+    return {k: check_type(k, v, hints[k]) if k in hints else v for k, v in values.items()}
+
+
+def check_fields(obj):
+    """Check (and convert, in place) every field of the frozen dataclass instance ``obj`` against
+    its annotation: the first line of a ``__post_init__``."""
+    hints = _field_types_cached(type(obj))
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        checked = check_type(f.name, value, hints[f.name])
+        if checked is not value:
+            object.__setattr__(obj, f.name, checked)
 
 
 @dataclass(frozen=True)
@@ -185,6 +324,7 @@ class SolverConfig:
     neighbor_rebuild: str = "when_moved"
 
     def __post_init__(self):
+        check_fields(self)
         check_choice("eos", self.eos, ("linear", "tait"))
         check_range("tait_gamma", self.tait_gamma, 1.0, 10.0)
         check_choice("pressure_gradient", self.pressure_gradient, ("symmetric", "standard", "conservative"))
@@ -193,10 +333,10 @@ class SolverConfig:
         check_range("re_lap_ratio", self.re_lap_ratio, 1.0, 5.0, lo_open=True)
         check_range("rho0", self.rho0, 0.0, None, lo_open=True)
         check_range("nu", self.nu, 0.0, None)
-        g = tuple(float(v) for v in self.gravity)
+        g = self.gravity  # a tuple of numbers (check_fields)
         if len(g) != 3 or not all(math.isfinite(v) for v in g):
             raise ConfigError(f"gravity = {self.gravity!r} must be three finite numbers (m/s^2)")
-        object.__setattr__(self, "gravity", g)
+        object.__setattr__(self, "gravity", tuple(float(v) for v in g))
         check_range("gravity_ramp", self.gravity_ramp, 0.0, None)
         if self.sound_speed is not None:
             check_range("sound_speed", self.sound_speed, 0.0, None, lo_open=True)
@@ -278,6 +418,12 @@ def field_types(cls) -> dict:
     return {f.name: hints[f.name] for f in fields(cls)}
 
 
+@functools.lru_cache(maxsize=256)
+def _field_types_cached(cls) -> dict:
+    """field_types, once per class (SolverConfig is checked whenever one is made); not to be changed."""
+    return field_types(cls)
+
+
 def to_dict(obj) -> dict:
     return dataclasses.asdict(obj)
 
@@ -306,6 +452,7 @@ class RunConfig:
     output_interval: float = 0.01
 
     def __post_init__(self):
+        check_fields(self)
         check_range("duration", self.duration, 1e-9, None)
         check_range("output_interval", self.output_interval, 1e-7, None)
 
