@@ -321,3 +321,19 @@ def test_scene_too_large_for_the_device_is_refused_before_allocation(monkeypatch
     with pytest.raises(warpmps.ConfigError, match=r"d0 = 0.0025 m is too fine for cpu: .* particle slots need about .* MB and 42.5 MB can "
                        r"be used; the largest d0 that fits is about"):
         warpmps.Simulation("dam_break", device="cpu", d0=0.0025)
+
+
+def test_restart_of_a_run_with_frames_keeps_writing_them(tmp_path):
+    """A restart without --frames of a run that wrote frames used to leave the frames file cut at
+    the checkpoint; the run file remembers the option."""
+    r = run_cli("run", CASE, "--duration", "0.01", "--frames", "--no-usd", "--quiet", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    r = run_cli("run", "--restart", str(tmp_path / f"{CASE}.h5"), "--duration", "0.02", "--quiet")
+    assert r.returncode == 0, r.stderr
+    from warpmps.io.frames import frames_run_id, read_frames
+
+    times = [t for t, *_ in read_frames(str(tmp_path / f"{CASE}.frames.h5"))]
+    assert times[-1] == pytest.approx(0.02) and np.all(np.diff(times) > 0)
+    with h5py.File(tmp_path / f"{CASE}.h5") as f:
+        assert frames_run_id(str(tmp_path / f"{CASE}.frames.h5")) == f.attrs["run_id"]
+    assert not (tmp_path / f"{CASE}.usdc").exists()  # --no-usd is kept too
