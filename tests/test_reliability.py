@@ -5,6 +5,7 @@ reproduces the reported failure and asserts the new behaviour (exit codes: docs/
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import signal
 import socket
@@ -161,25 +162,22 @@ def test_restart_continues_beside_its_run_file(tmp_path):
 def test_interrupt_checkpoints_and_restart_is_bit_identical(tmp_path, solo, sig, code):
     out = tmp_path / "out"
     proc = subprocess.Popen(warpmps_cmd("run", CASE, "--duration", "0.1", "--no-usd", "--out", str(out)), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE)
     try:
-        # wait until it is stepping: its progress line shows t > 0
-        buf = []
-
-        def stepping():
-            ch = proc.stderr.read(1)
-            if not ch:
-                raise AssertionError("the run ended before it was interrupted: " + "".join(buf))
-            buf.append(ch)
-            return "step " in "".join(buf[-400:])
-
-        wait_for(stepping, what="the run to be stepping")
+        # wait until it is stepping (its first progress line), reading the pipe as it comes
+        seen = b""
+        t0 = time.time()
+        while b" step " not in seen:
+            chunk = os.read(proc.stderr.fileno(), 4096)
+            assert chunk, "the run ended before it was interrupted: " + seen.decode()
+            seen += chunk
+            assert time.time() - t0 < 120
         proc.send_signal(sig)
-        _, err = proc.communicate(timeout=300)
+        _, rest = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             proc.kill()
-    err = "".join(buf) + err
+    err = (seen + rest).decode()
     assert proc.returncode == code, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     restart_line = err.strip().splitlines()[-1].strip()
