@@ -344,7 +344,7 @@ def test_cli_on_a_full_disk(small_disk, full_size, share):
     _fill(small_disk, int(share * full_size))
     r = subprocess.run(CLI + ["--out", out], capture_output=True, text=True, timeout=300)
     err = r.stderr
-    assert r.returncode not in (0, 139, -11), err  # it failed, without a segfault
+    assert r.returncode == 4, err  # a failed write (cli.EXIT_IO), not a segfault (139)
     assert "Exception ignored" not in err and "Traceback" not in err, err
     last = err.strip().splitlines()[-1]
     assert last.startswith("warpmps: error:"), err

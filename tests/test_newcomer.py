@@ -108,16 +108,16 @@ def test_parameter_ranges_are_the_enforced_ones():
     """The allowed range listed is recorded from the validation itself, at the case's values:
     dam_break's d0 is bounded by column_width / 4."""
     rows = {r.name: r for r in parameters("dam_break")}
-    assert rows["d0"].allowed == "(0, 0.025]" and rows["d0"].unit == "m" and rows["d0"].default == 0.005
+    assert rows["d0"].allowed == "[1e-12, 0.025]" and rows["d0"].unit == "m" and rows["d0"].default == 0.005
     assert rows["beta"].allowed == "(0, 1)"
     assert rows["pressure_gradient"].allowed == "'symmetric', 'standard', 'conservative'"
     assert rows["duration"].default == pytest.approx(0.24) and rows["duration"].unit == "s"
     assert rows["sound_speed"].case_default  # the case chooses 10x its flow speed
     small = {r.name: r for r in parameters("dam_break_small")}
     assert small["d0"].default == 0.01 and small["d0"].case_default
-    # a parameter checked twice (LogParams: d0 > 0; the bridge: d0 <= depth * scale / 3) shows the intersection
+    # a parameter checked three times (LogParams: d0 > 0; the bridge: d0 <= depth * scale / 3; make_case: d0 >= 1e-12) shows the intersection
     bridge = {r.name: r for r in parameters("bridge_small")}
-    assert bridge["d0"].allowed == "(0, 0.2]"  # 1.5 m x 0.4 / 3
+    assert bridge["d0"].allowed == "[1e-12, 0.2]"  # 1.5 m x 0.4 / 3; above a picometre (make_case)
     # the listing and the validation agree: the upper end of d0 is accepted, just above is refused
     warpmps.make_case("dam_break", d0=0.025)
     with pytest.raises(warpmps.ConfigError, match="d0"):

@@ -142,7 +142,8 @@ def test_export_usd_refuses_frames_of_another_run(tmp_path):
     line = error_line(e)
     assert "another run" in line and f"{CASE}.frames.h5" in line
     ok = run_cli("export-usd", str(b / f"{CASE}.h5"))  # its own frames: exported
-    assert ok.returncode == 0, ok.stderr and (b / f"{CASE}.usdc").exists()
+    assert ok.returncode == 0, ok.stderr
+    assert (b / f"{CASE}.usdc").exists()
 
 
 def test_restart_continues_beside_its_run_file(tmp_path):
@@ -222,11 +223,11 @@ def test_a_run_of_days_says_so_and_stops_cleanly(tmp_path):
 
 def test_too_fine_d0_is_refused_before_allocating(tmp_path):
     """--d0 1e-9 used to fail after 25 s in NumPy ("Unable to allocate 568 PiB"): the lattice is
-    counted before it is built, and the message gives the largest d0 that fits."""
+    counted before it is built, and the message gives a d0 that fits."""
     tracemalloc.start()
     t0 = time.perf_counter()
     try:
-        with pytest.raises(warpmps.ConfigError, match=r"d0 = 1e-09 m is too fine.*largest d0 that fits is about") as e:
+        with pytest.raises(warpmps.ConfigError, match=r"d0 = 1e-09 m is too fine.*a d0 that fits is about") as e:
             warpmps.Simulation("dam_break", device="cpu", d0=1e-9)
         _, peak = tracemalloc.get_traced_memory()
     finally:
@@ -310,15 +311,71 @@ def test_restart_from_a_frames_file_says_not_a_run_file(tmp_path, frames_run):
 def test_scene_too_large_for_the_device_is_refused_before_allocation(monkeypatch):
     """With 50 MB free on the device, the dam break at a/d0 = 20 (30,080 particles, about 14 MB of
     particle arrays at 472 B each with the 64-slot neighbour list) fits; at a/d0 = 40 (about
-    200,000 particles, 96 MB) it does not, and the refusal gives the estimate and the largest d0 that fits."""
+    200,000 particles, 96 MB) it does not; the refusal gives the estimate and a d0 that fits, and
+    the cases built at that d0 do fit (a 2D slab, its 3D form, the default case)."""
     from warpmps import memory
 
     monkeypatch.setattr(memory, "device_available", lambda device: 50_000_000)
     sim = warpmps.Simulation("dam_break", device="cpu")
     assert sim.memory_estimate == pytest.approx(sim.model.capacity * memory.device_bytes_per_particle(64))
     with pytest.raises(warpmps.ConfigError, match=r"d0 = 0.0025 m is too fine for cpu: .* particle slots need about .* MB and 42.5 MB can "
-                       r"be used; the largest d0 that fits is about"):
+                       r"be used; a d0 that fits is about"):
         warpmps.Simulation("dam_break", device="cpu", d0=0.0025)
+    monkeypatch.setattr(memory, "device_available", lambda device: 20_000_000)
+    for case, d0 in (("dam_break_small", 0.001), ("dam_break", 0.002), ("dam_break_3d", 0.004)):
+        with pytest.raises(warpmps.ConfigError, match="too fine") as e:
+            warpmps.Simulation(case, device="cpu", d0=d0)
+        suggested = float(str(e.value).rsplit("about", 1)[1].split()[0])
+        fits = warpmps.Simulation(case, device="cpu", d0=suggested)  # following the advice works
+        assert fits.memory_estimate <= memory.USABLE_FRACTION * 20_000_000
+
+
+def test_extreme_d0_is_a_clear_error_not_an_overflow(tmp_path):
+    for d0 in ("1e-200", "1e-320"):
+        r = run_cli("run", CASE, "--d0", d0, "--out", str(tmp_path))
+        assert r.returncode == cli.EXIT_INPUT and "d0" in error_line(r) and "1e-12" in error_line(r)
+
+
+def test_restart_into_a_folder_of_another_run_replaces_its_files(tmp_path):
+    """--restart A/CASE.h5 --out B, where B holds an unrelated run of the same case with frames:
+    B's files are replaced, not adopted (the restarted run keeps its own run id)."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert run_cli("run", CASE, "--duration", "0.01", "--no-usd", "--quiet", "--out", str(a)).returncode == 0
+    assert run_cli("run", CASE, "--duration", "0.02", "--d0", "0.0125", "--frames", "--quiet", "--out", str(b)).returncode == 0
+    with h5py.File(a / f"{CASE}.h5") as f:
+        rid = f.attrs["run_id"]
+    r = run_cli("run", "--restart", str(a / f"{CASE}.h5"), "--duration", "0.02", "--out", str(b))
+    assert r.returncode == 0, r.stderr
+    assert "replaced the files of an earlier" in r.stderr
+    with h5py.File(b / f"{CASE}.h5") as f:
+        assert f.attrs["run_id"] == rid and f["checkpoint"].attrs["time"] == pytest.approx(0.02)
+    assert not (b / f"{CASE}.frames.h5").exists()  # the other run's frames are gone
+    assert not (b / f"{CASE}.usdc").exists()  # and its stage: the restarted run had no USD
+
+
+def test_empty_lock_file_is_taken_and_export_usd_respects_a_held_lock(tmp_path, frames_run):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".warpmps.lock").write_text("")  # a run killed between creating and writing its lock
+    assert run_cli("run", CASE, "--duration", "0.005", "--no-usd", "--quiet", "--out", str(out)).returncode == 0
+    with warpmps.recorder.OutputLock(out, "a running run"):
+        r = run_cli("export-usd", str(frames_run / f"{CASE}.h5"), "--out", str(out / "x.usdc"))
+        assert r.returncode == cli.EXIT_BUSY and "a running run" in error_line(r)
+    assert not (out / "x.usdc").exists()
+
+
+def test_recorder_and_run_flags_are_bools_and_numbers_may_be_numpy():
+    with pytest.raises(warpmps.ConfigError, match="usd = 'no' must be True or False"):
+        warpmps.Recorder("out", usd="no")
+    with pytest.raises(warpmps.ConfigError, match="frames = 'false'"):
+        warpmps.Recorder("out", frames="false")
+    rec = warpmps.Recorder("out", fps=np.int64(50), checkpoint_interval=np.float32(0.01))
+    assert rec.fps == 50.0 and type(rec.fps) is float and rec.checkpoint_interval == pytest.approx(0.01)
+    sim = warpmps.Simulation(CASE, device="cpu")
+    with pytest.raises(warpmps.ConfigError, match="progress = 'yes' must be True or False"):
+        sim.run(0.0025, progress="yes")
+    sim.run(np.float32(0.0025))
+    assert sim.time == 0.0025  # float32 0.0025 taken as 0.0025, an output time (not 0.00249999994)
 
 
 def test_restart_of_a_run_with_frames_keeps_writing_them(tmp_path):

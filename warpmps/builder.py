@@ -11,7 +11,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .memory import check_device, check_lattice
+from .memory import check_device, check_lattice, lattice_dims
 from .model import KIND_NAMES, Model
 from .state import State
 
@@ -42,6 +42,7 @@ class SceneBuilder:
 
         runtime.init()  # quiet unless WARPMPS_VERBOSE
         self.memory_estimate = 0.0  # bytes of particle arrays on the device, estimated at finalize
+        self._lattice_dims = 1
         self._x, self._v, self._kind, self._d, self._rho, self._body = [], [], [], [], [], []
         self._rest = []
         self.bodies = []  # per body: dict(mass, inv_inertia, q, v, w, name)
@@ -163,14 +164,19 @@ class SceneBuilder:
                             "name": name, "volume": float(np.sum(shape.diameters**3))})
         return k
 
+    def _check_lattice(self, counts, what):
+        """memory.check_lattice, remembering over how many axes the scene grows with 1/d0."""
+        check_lattice(counts, self.d0, what)
+        self._lattice_dims = max(self._lattice_dims, lattice_dims(counts))
+
     def lattice(self, lo, hi, d=None):
         """Cell centres of a lattice of spacing d filling the box [lo, hi)."""
         d = self.d0 if d is None else d
         lo = np.asarray(lo, np.float64)
         hi = np.asarray(hi, np.float64)
-        raw = [max(round(float(hi[a] - lo[a]) / d), 0) for a in range(3)]
-        check_lattice(raw, d, "a block of particles")  # before NumPy allocates it
-        counts = np.asarray(raw, dtype=np.int64)
+        raw = [max(float(hi[a] - lo[a]) / d, 0.0) for a in range(3)]
+        self._check_lattice(raw, "a block of particles")  # before NumPy allocates it
+        counts = np.asarray([round(c) for c in raw], dtype=np.int64)
         axes = [lo[a] + (np.arange(counts[a]) + 0.5) * d for a in range(3)]
         g = np.meshgrid(*axes, indexing="ij")
         return np.stack([c.ravel() for c in g], axis=1)
@@ -187,7 +193,7 @@ class SceneBuilder:
         lo = np.asarray(lo, np.float64)
         hi = np.asarray(hi, np.float64)
         layers = wall_layers + dummy_layers
-        check_lattice([round(float(hi[a] - lo[a]) / d) + 2 * layers for a in range(3)], d, "the tank")
+        self._check_lattice([float(hi[a] - lo[a]) / d + 2 * layers for a in range(3)], "the tank")
         n_in = np.round((hi - lo) / d).astype(int)
         idx = [np.arange(-layers, n_in[a] + layers) for a in range(3)]
         if open_top:
@@ -265,7 +271,7 @@ class SceneBuilder:
         i0 = np.floor((lo - origin) / d).astype(np.int64) - pad
         i1 = np.ceil((hi - origin) / d).astype(np.int64) + pad
         shape3 = tuple(int(v) for v in (i1 - i0))
-        check_lattice(shape3, d, "the solids' bounding box")
+        self._check_lattice(shape3, "the solids' bounding box")
         cells = int(np.prod(shape3))
         if cells > 2e8:
             raise ValueError(f"the solids span {shape3} lattice cells at d0 = {d:g} m ({cells:.3g}): allowed up to 2e8; use a larger d0")
@@ -413,7 +419,8 @@ class SceneBuilder:
         from . import runtime
 
         wp_device = runtime.init().get_device(device)
-        self.memory_estimate = check_device(max(capacity or 0, len(x)), self.d0, wp_device, getattr(solver, "neighbor_list_size", 64))
+        self.memory_estimate = check_device(max(capacity or 0, len(x)), self.d0, wp_device, getattr(solver, "neighbor_list_size", 64),
+                                            dims=self._lattice_dims if self._lattice_dims > 1 else 3)
         if overlap_fraction is not None:
             self.check_overlaps(overlap_fraction, device)
         lo, hi = x.min(axis=0), x.max(axis=0)

@@ -157,6 +157,16 @@ def _export_usd(args):
         raise _UserError(f"{frames_path} holds no frame")
     fps = args.fps or (1.0 / (times[1] - times[0]) if len(times) > 1 else 1.0)
     out = args.out or stem + ".usdc"
+    from .io import ensure_parent
+    from .recorder import FolderBusy, OutputLock
+
+    try:
+        ensure_parent(out)
+        lock = OutputLock(os.path.dirname(os.path.abspath(out)), "export-usd").acquire()  # not while a run writes there
+    except FolderBusy as e:
+        raise _UserError(str(e).replace("--out = ", "the folder of ", 1), EXIT_BUSY) from None
+    except OSError as e:
+        raise _UserError(f"cannot write {out}: {e.strerror or e}", EXIT_IO) from None
     try:
         w = UsdWriter(out, fps, kinds=kinds, run_id=None if run_id is None else str(run_id))
         w.begin_arrays(x[wall], d[wall], [(nm, rest[body == k], d[body == k]) for k, nm in enumerate(names)])
@@ -166,6 +176,8 @@ def _export_usd(args):
                            {"pressure": rows["pressure"][sel]}, bp, bo)
     except OSError as e:
         raise _UserError(f"cannot write {out}: {e.strerror or e}", EXIT_IO) from None
+    finally:
+        lock.release()
     print(f"warpmps: wrote {len(times)} frames to {out}", file=sys.stderr)
     return 0
 
@@ -222,7 +234,7 @@ def _estimate_printer(quiet):
     state = {"done": False}
 
     def on_batch(sim, t_end):
-        if state["done"] or sim.wall_time + 1e-9 < 0 or sim.steps == 0:
+        if state["done"] or sim.steps == 0:
             return
         import time as _t
 
@@ -380,7 +392,7 @@ def _run_locked(args, case, total, recorder, human_bytes):
             sim = Simulation.restart(args.restart, device=args.device, changed_scene=args.changed_scene)
         else:
             sim = Simulation(case, device=args.device)
-    except (ValueError, ConfigError, OSError) as e:
+    except (ValueError, ConfigError, OSError, OverflowError) as e:
         return _fail(str(e))
     path = os.path.join(args.out, f"{case.name}.h5")
     if args.restart is not None and sim.solver.reached(sim.time, total):
@@ -393,18 +405,23 @@ def _run_locked(args, case, total, recorder, human_bytes):
     try:
         trip = sim.run(total - sim.time, progress=not args.quiet, raise_on_trip=False, outputs=recorder)
     except Interrupted as e:
-        again = f"warpmps run --restart {path}" + (f" --duration {total:g}" if args.duration is not None else "")
+        if getattr(args, "debug", False):
+            import traceback
+
+            traceback.print_exc()
+        again = (f"warpmps run --restart {path}" + (f" --duration {total:g}" if args.duration is not None else "")
+                 + (f" --device {args.device}" if args.device else ""))
         print(f"warpmps: {e.reason}: stopped at t = {e.time:.6g} s (step {e.step}); {path} holds this state. Continue with:\n  {again}",
               file=sys.stderr)
         return EXIT_SIGTERM if e.reason == "SIGTERM" else EXIT_SIGINT
     except (OSError, ValueError) as e:
         held = f"; {path} holds the last complete checkpoint" if os.path.exists(path) and "intact" not in str(e) else ""
         return _fail(f"the run stopped at t = {sim.time:g} s: {e}{held}", code=EXIT_IO)
+    if recorder.replaced and not args.quiet:
+        print(f"warpmps: replaced the files of an earlier {case.name!r} run in {args.out}", file=sys.stderr)
     if isinstance(trip, GuardTrip):
         print(f"warpmps: {trip}\nwarpmps: wrote the samples up to the last good state to {path}", file=sys.stderr)
         return EXIT_GUARD
-    if recorder.replaced and not args.quiet:
-        print(f"warpmps: replaced the files of an earlier {case.name!r} run in {args.out}", file=sys.stderr)
     print(f"warpmps: {sim.steps} steps in {sim.wall_time:.1f} s; wrote {', '.join(recorder.paths)}", file=sys.stderr)
     return EXIT_OK
 

@@ -55,27 +55,39 @@ def device_bytes_per_particle(neighbor_list_size: int = 64) -> int:
     return DEVICE_BASE_BYTES_PER_PARTICLE + 4 * int(neighbor_list_size) + 16
 
 
+SUGGESTION_MARGIN = 1.25
+"""The d0 suggested is the power-law estimate times this: the walls, dummies and fixed layers of a
+scene do not grow as its water does (d0^-2 against d0^-3), so the plain estimate falls short
+(measured: dam_break_small, dam_break and dam_break_3d at the plain estimate still needed 8-28 %
+more than was free; with the margin they fit)."""
+
+
 def largest_d0(d0: float, need: float, available: float, dims: int = 3) -> float:
-    """The d0 at which ``need`` (which goes as d0^-dims) fits ``available``."""
-    return d0 * (need / max(available, 1.0)) ** (1.0 / max(dims, 1))
+    """A d0 at which ``need`` (which goes about as d0^-dims) fits ``available``, with a margin."""
+    return SUGGESTION_MARGIN * d0 * (need / max(available, 1.0)) ** (1.0 / max(dims, 1))
+
+
+def lattice_dims(counts) -> int:
+    """Over how many axes a lattice grows when d0 shrinks: axes of few cells are layers of a fixed
+    count (a quasi-2D slab, wall layers), so the count goes as d0^-dims over the others."""
+    return max(1, sum(1 for c in counts if not math.isfinite(float(c)) or float(c) >= 16))
 
 
 def check_lattice(counts, d0: float, what: str = "the scene"):
     """Refuse a lattice of ``counts`` points per axis that would not fit host memory, before it is
     built. Counts are Python ints or floats (they may be astronomically large)."""
-    n = 1
+    n = 1.0
     for c in counts:
-        n *= max(int(c), 0) if math.isfinite(c) else float("inf")
-    # axes with few cells are layers of a fixed count (a quasi-2D slab, wall layers): the count
-    # goes as d0^-dims over the others
-    dims = sum(1 for c in counts if not math.isfinite(c) or c >= 16)
-    need = float(n) * HOST_BYTES_PER_LATTICE_POINT
+        c = float(c)
+        n *= max(c, 0.0) if math.isfinite(c) else math.inf
+    dims = lattice_dims(counts)
+    need = n * HOST_BYTES_PER_LATTICE_POINT  # floats: a count of 1e300 points is refused, not an OverflowError
     avail = USABLE_FRACTION * host_available()
     if need > avail:
         raise ConfigError(f"d0 = {d0:g} m is too fine: {what} would be a lattice of {float(n):.3g} points, about {human_bytes(need)} of "
-                          f"host memory while it is built, and {human_bytes(avail)} can be used here; the largest d0 that fits is about "
+                          f"host memory while it is built, and {human_bytes(avail)} can be used here; a d0 that fits is about "
                           f"{largest_d0(d0, need, avail, dims):.3g} m")
-    return n
+    return int(n)
 
 
 def device_available(device) -> int:
@@ -87,12 +99,12 @@ def device_available(device) -> int:
     return host_available()
 
 
-def check_device(capacity: int, d0: float, device, neighbor_list_size: int = 64):
+def check_device(capacity: int, d0: float, device, neighbor_list_size: int = 64, dims: int = 3):
     """Refuse particle arrays of ``capacity`` slots that would not fit the device; returns the
-    estimate (bytes)."""
+    estimate (bytes). ``dims``: over how many axes the scene grows as d0 shrinks (for the d0 that fits)."""
     need = float(capacity) * device_bytes_per_particle(neighbor_list_size)
     avail = USABLE_FRACTION * device_available(device)
     if need > avail:
         raise ConfigError(f"d0 = {d0:g} m is too fine for {device}: {capacity:,} particle slots need about {human_bytes(need)} and "
-                          f"{human_bytes(avail)} can be used; the largest d0 that fits is about {largest_d0(d0, need, avail):.3g} m")
+                          f"{human_bytes(avail)} can be used; a d0 that fits is about {largest_d0(d0, need, avail, dims):.3g} m")
     return need

@@ -34,7 +34,6 @@ from concurrent.futures import ThreadPoolExecutor
 from .config import ConfigError
 
 LOCK_NAME = ".warpmps.lock"
-_HELD = set()  # lock files held by this process (a lock with our PID but not in here is a recycled PID's)
 
 
 class FolderBusy(ConfigError):
@@ -44,10 +43,12 @@ class FolderBusy(ConfigError):
 class OutputLock:
     """``DIR/.warpmps.lock``: one run at a time writes into a folder.
 
-    The lock file holds the owner's PID, host, case and start time as JSON and is created
-    atomically (O_EXCL). A lock left by a process of this host that no longer runs is stale: it is
-    replaced, and :attr:`stale` says whose it was. A live owner, or an owner on another host (whose
-    process cannot be checked from here), refuses the folder with :class:`FolderBusy`.
+    The owner holds an exclusive ``flock`` on the lock file for as long as it runs, and writes its
+    PID, host, case and start time into it. The kernel drops the flock when the process ends, however
+    it ends, so a lock file left by a killed run is free to take (it is reported as stale, naming
+    its owner), an empty or unreadable one too, and a recycled PID does not matter. A second run
+    finds the flock held and refuses with :class:`FolderBusy`, naming the owner. A lock file that
+    names another host is refused too (a shared file system may not carry flocks between hosts).
     """
 
     def __init__(self, folder, case="?"):
@@ -55,40 +56,50 @@ class OutputLock:
         self.case = case
         self.stale = None  # the owner of a stale lock that was replaced
         self.held = False
+        self._fd = None
 
     def acquire(self):
+        import fcntl
+
         if self.held:
             return self
         me = {"pid": os.getpid(), "host": socket.gethostname(), "case": self.case, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-        for _ in range(3):
+        for _ in range(5):
+            fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
             try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                owner = self._owner()
-                if owner is None or self._alive(owner, self.path):
-                    who = "an unreadable lock" if owner is None else (f"run {owner.get('case', '?')!r} (PID {owner.get('pid')} on "
-                                                                     f"{owner.get('host')}, started {owner.get('started', '?')})")
-                    raise FolderBusy(f"--out = {os.path.dirname(self.path)!r} is in use by {who}: wait for it to end, give another --out, "
-                                     f"or remove {self.path} if that run is gone") from None
-                self.stale = owner
-                try:
-                    os.remove(self.path)
-                except FileNotFoundError:
-                    pass
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise FolderBusy(self._busy(self._owner())) from None
+            try:
+                if os.fstat(fd).st_ino != os.stat(self.path).st_ino:  # released and removed while we opened it: again
+                    os.close(fd)
+                    continue
+            except FileNotFoundError:
+                os.close(fd)
                 continue
+            owner = self._owner()
+            if owner is not None and owner.get("host") not in (None, socket.gethostname()):
+                os.close(fd)
+                raise FolderBusy(self._busy(owner))
             try:
-                with os.fdopen(fd, "w") as f:
-                    json.dump(me, f)
+                os.ftruncate(fd, 0)
+                os.write(fd, json.dumps(me).encode())
+                os.fsync(fd)
             except OSError as e:  # e.g. no space left for the lock's few bytes: leave no empty lock behind
-                try:
-                    os.remove(self.path)
-                except OSError:
-                    pass
+                self._remove_and_close(fd)
                 raise OSError(e.errno, f"cannot write the lock file {self.path}: {e.strerror or e}") from None
+            self.stale = owner if owner else None
+            self._fd = fd
             self.held = True
-            _HELD.add(os.path.abspath(self.path))
             return self
-        raise FolderBusy(f"cannot take the lock {self.path}: it keeps reappearing")
+        raise FolderBusy(f"cannot take the lock {self.path}: it keeps being replaced")
+
+    def _busy(self, owner):
+        who = "an unreadable lock" if not owner else (f"run {owner.get('case', '?')!r} (PID {owner.get('pid')} on "
+                                                     f"{owner.get('host')}, started {owner.get('started', '?')})")
+        return (f"--out = {os.path.dirname(self.path)!r} is in use by {who}: wait for it to end, give another --out, "
+                f"or remove {self.path} if that run is gone")
 
     def _owner(self):
         try:
@@ -97,32 +108,18 @@ class OutputLock:
         except (OSError, ValueError):
             return None
 
-    @staticmethod
-    def _alive(owner, path):
-        if owner.get("host") != socket.gethostname():
-            return True  # another machine's process: cannot be checked, so it counts as running
+    def _remove_and_close(self, fd):
         try:
-            pid = int(owner.get("pid"))
-        except (TypeError, ValueError):
-            return True
-        if pid == os.getpid():
-            return os.path.abspath(path) in _HELD
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return False
-        except PermissionError:
-            return True
-        return True
+            os.remove(self.path)
+        except OSError:
+            pass
+        os.close(fd)
 
     def release(self):
         if self.held:
             self.held = False
-            _HELD.discard(os.path.abspath(self.path))
-            try:
-                os.remove(self.path)
-            except FileNotFoundError:
-                pass
+            fd, self._fd = self._fd, None
+            self._remove_and_close(fd)  # removed while still locked: a waiting opener sees another inode and retries
 
     def __enter__(self):
         return self.acquire()
@@ -142,7 +139,9 @@ def frame_step(output_interval, fps=None):
     if fps is None:
         k = max(1, int(round(1.0 / (50.0 * output_interval) + 0.4999999)))
         return 1.0 / (k * output_interval), k
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+    from .config import _is_real
+
+    if not (_is_real(fps) and math.isfinite(fps) and fps > 0):
         raise ConfigError(f"fps = {fps!r} must be > 0")
     k = 1.0 / (fps * output_interval)
     if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
@@ -192,14 +191,21 @@ class Recorder:
                  checkpoint_interval=None):
         from .io.usd import check_options
 
+        from .config import _is_bool, _is_real
+
+        for key, flag in (("usd", usd), ("frames", frames)):
+            if not _is_bool(flag):
+                raise ConfigError(f"{key} = {flag!r} must be True or False")
         usd_kinds = (usd_kinds,) if isinstance(usd_kinds, str) else tuple(usd_kinds)
         usd_fields = (usd_fields,) if isinstance(usd_fields, str) else tuple(usd_fields)
         check_options(usd_kinds, usd_fields, "usd_kinds", "usd_fields")
-        if checkpoint_interval is not None and not (isinstance(checkpoint_interval, (int, float)) and math.isfinite(checkpoint_interval)
+        if checkpoint_interval is not None and not (_is_real(checkpoint_interval) and math.isfinite(checkpoint_interval)
                                                     and checkpoint_interval > 0):
             raise ConfigError(f"checkpoint_interval = {checkpoint_interval!r} must be > 0 (s)")
-        if fps is not None and not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
-            raise ConfigError(f"fps = {fps!r} must be > 0")
+        if fps is not None and not (_is_real(fps) and math.isfinite(fps) and fps > 0):
+            raise ConfigError(f"fps = {fps!r} must be a number > 0")
+        fps = None if fps is None else float(fps)
+        checkpoint_interval = None if checkpoint_interval is None else float(checkpoint_interval)
         if name is not None and (not isinstance(name, str) or not name or os.sep in name):
             raise ConfigError(f"name = {name!r}: a file stem without a folder")
         self.out = os.fspath(out)
@@ -252,13 +258,15 @@ class Recorder:
         interval = sim.case.run.output_interval
         self._interval = interval
         self._fps, self._per_frame = frame_step(interval, self.fps)
-        resume = getattr(sim, "restarted_from", None) is not None and os.path.exists(stem + ".h5")
+        origin = getattr(sim, "restarted_from", None)
+        resume = origin is not None and os.path.exists(stem + ".h5") and os.path.samefile(stem + ".h5", origin)
+        # (a restart into another folder starts its files there afresh, even over a run of the same name)
         if resume:
             run_id = _stored_run_id(stem + ".h5") or uuid.uuid4().hex
             if not self.frames and os.path.exists(stem + ".frames.h5"):
                 self.frames = True  # the run wrote frames: keep writing them, not a file cut at the interrupt
         else:
-            run_id = uuid.uuid4().hex
+            run_id = (_stored_run_id(origin) if origin is not None else None) or uuid.uuid4().hex  # a restart keeps its run's id
             self.replaced = [p for p in run_files(stem) if os.path.lexists(p)]
             for p in self.replaced:  # an earlier run's files are replaced as a whole, never mixed with this run's
                 if os.path.isdir(p) and not os.path.islink(p):

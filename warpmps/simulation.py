@@ -70,7 +70,7 @@ class _stop_on_signals:
         import signal
 
         for num, old in self.saved.items():
-            signal.signal(num, old)
+            signal.signal(num, old if old is not None else signal.SIG_DFL)  # None: a handler set from C
         return False
 
 
@@ -248,7 +248,10 @@ class Simulation:
         duration = self.case.run.duration if duration is None else duration
         if not isinstance(duration, numbers.Real) or isinstance(duration, (bool, np.bool_)):
             raise ConfigError(f"duration = {duration!r} must be a number of seconds > 0 (simulated time; None: the case's)")
-        duration = float(duration)
+        duration = float(str(duration)) if isinstance(duration, np.floating) and duration.dtype.itemsize < 8 else float(duration)
+        for key, flag in (("progress", progress), ("raise_on_trip", raise_on_trip)):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise ConfigError(f"{key} = {flag!r} must be True or False")
         if not (math.isfinite(duration) and duration >= 1e-9):
             raise ConfigError(f"duration = {duration!r} is out of range: allowed [1e-09, inf) s")
         interval = self.case.run.output_interval

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from ..config import Case, ConfigError, RunConfig, SolverConfig, check_types, field_types, parse_value
+from ..config import Case, ConfigError, RunConfig, SolverConfig, check_range, check_types, field_types, parse_value
 from ..scene import Scene, as_scene, load_scene_file
 from .bridge import BRIDGE, BRIDGE_SMALL
 from .dam_break import DAM_BREAK, DAM_BREAK_3D, DAM_BREAK_SMALL
@@ -108,6 +108,7 @@ def make_case(scene, overrides: dict | None = None, strings: bool = False, **kwa
     groups["scene"] = check_types(sc.Params, groups["scene"])
     try:
         params = sc.Params(**groups["scene"])
+        check_range("d0", params.d0, 1e-12, None)  # below a picometre the lattice arithmetic overflows; no scene means it
     except TypeError as e:  # a Params without a default for some field
         raise ConfigError(f"case {name!r}: {e}") from None
     for key, val in sc.solver_defaults_for(params).items():  # solver settings that follow the scene (unless given)
