@@ -95,6 +95,36 @@ def pair_contact_mass(bodies: BodyArrays, i: int, body_i: int, j: int, kind_j: i
     return mi
 
 
+@wp.func
+def contact_pair(
+    i: int,
+    j: int,
+    n: int,
+    kind_i: int,
+    body_i: int,
+    x_i: wp.vec3,
+    d_i: float,
+    particle_kind: wp.array(dtype=wp.int32),
+    particle_body: wp.array(dtype=wp.int32),
+    particle_diameter: wp.array(dtype=float),
+    particle_x: wp.array(dtype=wp.vec3),
+):
+    """The pair geometry that contact_count, contact and friction share: whether j (a neighbour
+    slot of i among n active ones) is in contact with i (solids of different bodies, or a body and a
+    wall, closer than d_ij = (d_i + d_j) / 2), with r = |x_j - x_i| (m), d_ij (m) and e_ij = (x_j -
+    x_i) / r. Returns (1 or 0, r, d_ij, e_ij)."""
+    if j == i or j >= n:
+        return 0, 0.0, 0.0, wp.vec3(0.0)
+    if not in_contact(kind_i, particle_kind[j], body_i, particle_body[j]):
+        return 0, 0.0, 0.0, wp.vec3(0.0)
+    rij = particle_x[j] - x_i
+    r = wp.length(rij)
+    dij = 0.5 * (d_i + particle_diameter[j])
+    if r < dij and r > 0.0:
+        return 1, r, dij, rij / r
+    return 0, r, dij, wp.vec3(0.0)
+
+
 @wp.kernel
 def contact_count(
     grid: wp.uint64,
@@ -118,13 +148,8 @@ def contact_count(
     di = particle_diameter[i]
     c = int(0)
     for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        if j == i or j >= count[0]:
-            continue
-        if not in_contact(ki, particle_kind[j], bi, particle_body[j]):
-            continue
-        r = wp.length(particle_x[j] - xi)
-        if r < 0.5 * (di + particle_diameter[j]) and r > 0.0:
-            c += 1
+        hit, r, dij, e = contact_pair(i, j, count[0], ki, bi, xi, di, particle_kind, particle_body, particle_diameter, particle_x)
+        c += hit
     if c > 0:
         wp.atomic_add(body_contacts, bi, c)
 
@@ -174,17 +199,9 @@ def contact(
     mi = particle_density[i] * particle_volume[i]
     f = wp.vec3(0.0)
     for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        if j == i or j >= count[0]:
+        hit, r, dij, e = contact_pair(i, j, count[0], ki, bi, xi, di, particle_kind, particle_body, particle_diameter, particle_x)
+        if hit == 0:
             continue
-        kj = particle_kind[j]
-        if not in_contact(ki, kj, bi, particle_body[j]):
-            continue
-        rij = particle_x[j] - xi
-        r = wp.length(rij)
-        dij = 0.5 * (di + particle_diameter[j])
-        if r >= dij or r <= 0.0:
-            continue
-        e = rij / r
-        mij = pair_contact_mass(bodies, i, bi, j, kj, particle_body[j], e)
+        mij = pair_contact_mass(bodies, i, bi, j, particle_kind[j], particle_body[j], e)
         f -= normal_force(params, r, dij, mij, wp.dot(particle_v[j] - vi, e)) * e
     particle_a[i] = f / mi

@@ -19,7 +19,7 @@ the default mu = 0.25 and gamma = 0.2, mu gamma pi = 0.157 as in the paper. Anti
 
 import warp as wp
 
-from .contact import BodyArrays, ContactParams, in_contact, is_body, normal_force, pair_contact_mass
+from .contact import BodyArrays, ContactParams, contact_pair, is_body, normal_force, pair_contact_mass
 
 
 @wp.kernel
@@ -53,17 +53,10 @@ def friction(
     mi = particle_density[i] * particle_volume[i]
     f = wp.vec3(0.0)
     for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        if j == i or j >= count[0]:
+        hit, r, dij, e = contact_pair(i, j, count[0], ki, bi, xi, di, particle_kind, particle_body, particle_diameter, particle_x)
+        if hit == 0:
             continue
         kj = particle_kind[j]
-        if not in_contact(ki, kj, bi, particle_body[j]):
-            continue
-        rij = particle_x[j] - xi
-        r = wp.length(rij)
-        dij = 0.5 * (di + particle_diameter[j])
-        if r >= dij or r <= 0.0:
-            continue
-        e = rij / r
         u = particle_v[j] - vi
         xi_t = u - wp.dot(u, e) * e
         slip = wp.length(xi_t)
