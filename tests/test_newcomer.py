@@ -71,24 +71,30 @@ def test_progress_shows_the_limit_step_not_the_shortened_one(capsys):
 
 def test_compile_notice_says_what_and_how_long(monkeypatch, capsys):
     """On a cold cache (here: a load that takes 0.8 s), one line says the kernels are compiling
-    and one how long it took; on a warm cache (milliseconds) nothing is printed."""
+    and one how long it took; on a warm cache (milliseconds) nothing is printed. Only the modules
+    of the scene's step are loaded: a dam break loads no rigid-body kernels."""
     wp = runtime.init()
-    real = wp.load_module
+    real = wp.force_load
+    asked = []
 
     def slow(*a, **k):
+        asked.extend(m.name for m in k["modules"])
         time.sleep(0.8)
         return real(*a, **k)
 
+    sim = warpmps.Simulation("dam_break_small", device="cpu")
+    modules = [m for st in sim.solver._stages for m in st.modules]
     monkeypatch.setattr(runtime, "_loaded", set())
     monkeypatch.setattr(runtime, "_notices", True)
-    monkeypatch.setattr(wp, "load_module", slow)
-    elapsed = runtime.load_kernels("cpu")
+    monkeypatch.setattr(wp, "force_load", slow)
+    elapsed = sim.solver.load_modules()
     err = capsys.readouterr().err
-    assert "compiling the Warp kernels for cpu" in err
+    assert f"compiling {len(set(modules))} Warp kernel modules for cpu" in err
     assert f"compiled the kernels in {elapsed:.1f} s" in err and elapsed >= 0.8
-    monkeypatch.setattr(wp, "load_module", real)
+    assert "warpmps.kernels.pressure" in asked and "warpmps.kernels.rigid" not in asked and "warpmps.kernels.friction" not in asked
+    monkeypatch.setattr(wp, "force_load", real)
     monkeypatch.setattr(runtime, "_loaded", set())
-    runtime.load_kernels("cpu")  # warm
+    sim.solver.load_modules()  # warm
     assert capsys.readouterr().err == ""
 
 

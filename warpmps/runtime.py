@@ -3,8 +3,9 @@
 Warp prints a banner, a line per kernel module it loads and, on a machine without an NVIDIA
 driver, a CUDA warning from its native library. warpmps silences all three unless asked to be
 verbose (``warpmps --verbose ...``, ``WARPMPS_VERBOSE=1`` or :func:`set_verbose`), and says
-itself, in one line, when the kernels are being compiled into Warp's cache (the first run on a
-machine, or after an upgrade) and how long that took.
+itself, in one line, when the kernels a step needs are being compiled into Warp's cache (the
+first run on a machine, or after an upgrade) and how long that took (:func:`load_kernels`, called
+by ``Solver.load_modules`` with the modules of the step's stages).
 
 A Warp log level set by the user before warpmps starts Warp is left as it is.
 """
@@ -19,7 +20,7 @@ import time
 
 _verbose = None  # None: from WARPMPS_VERBOSE
 _notices = True
-_loaded = set()  # devices whose kernels are loaded
+_loaded = set()  # (device, module name) pairs loaded
 _CUDA_DRIVER_WARNING = "Could not find or load the NVIDIA CUDA driver"
 
 
@@ -93,33 +94,33 @@ class _native_stderr_filtered:
         return False
 
 
-def load_kernels(device):
-    """Load (and on a cold cache compile) every warpmps kernel module for ``device``, in
-    parallel, before the first step. On a warm cache this takes milliseconds; when it takes
-    longer than half a second, one line says the kernels are compiling and one how long it took."""
+def load_kernels(device, modules):
+    """Load (and on a cold cache compile) the kernel modules ``modules`` (Python modules holding
+    Warp kernels) for ``device``, in parallel. On a warm cache this takes milliseconds; when it
+    takes longer than half a second, one line says the kernels are compiling and one how long it
+    took. Returns the seconds spent."""
     wp = init()
     key = str(device)
-    if key in _loaded:
+    todo = [m for m in dict.fromkeys(modules) if (key, m.__name__) not in _loaded]
+    if not todo:
         return 0.0
-    from . import meshes, ops  # noqa: F401  (import every kernel module)
-
     t0 = time.perf_counter()
     said = threading.Event()
 
     def announce():
         said.set()
         where = getattr(wp.config, "kernel_cache_dir", None)
-        _notice(f"compiling the Warp kernels for {key} (once per machine and Warp version; cached in {where}) ...")
+        _notice(f"compiling {len(todo)} Warp kernel modules for {key} (once per machine and Warp version; cached in {where}) ...")
 
     timer = threading.Timer(0.5, announce)
     timer.daemon = True
     timer.start()
     try:
-        wp.load_module("warpmps.kernels", device=device, recursive=True, max_workers=max(1, min(8, os.cpu_count() or 1)))
+        wp.force_load(device=device, modules=[wp.get_module(m.__name__) for m in todo], max_workers=max(1, min(8, os.cpu_count() or 1)))
     finally:
         timer.cancel()
     elapsed = time.perf_counter() - t0
     if said.is_set():
         _notice(f"compiled the kernels in {elapsed:.1f} s")
-    _loaded.add(key)
+    _loaded.update((key, m.__name__) for m in todo)
     return elapsed

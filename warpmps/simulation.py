@@ -108,12 +108,12 @@ class Simulation:
             raise ConfigError("pass overrides with a case name or a Scene, or build the Case with make_case")
         self.case = case
         self.device = resolve_device(device)
-        runtime.load_kernels(self.device)  # compiled once per machine, with a word when it takes a while
         setup = scenes.build(case, self.device)
         self.model, self.state = setup.model, setup.state
         self.diagnostics = setup.diagnostics
         self.attrs = dict(setup.attrs)
         self.solver = Solver(self.model, self.state, extra_stages=[d.stage for d in self.diagnostics], post_stages=setup.post_stages)
+        self.solver.load_modules()  # the step's kernels, compiled once per machine, with a word when it takes a while
         self.body_fates = setup.body_fates
         self.body_shapes = setup.body_shapes
         self.solids = setup.solids

@@ -298,18 +298,16 @@ class Solver:
             st.run()
 
     def load_modules(self):
-        """Compile (or load from Warp's kernel cache) every kernel module the step uses, so that
-        timed runs do not count compilation."""
-        for st in self._stages:
-            for mod in st.modules:
-                wp.load_module(mod, device=self.model.device)
+        """Compile (or load from Warp's kernel cache) every kernel module the step uses, and only
+        those, in parallel, saying so when it takes a while (warpmps.runtime.load_kernels)."""
+        from . import runtime
+
+        return runtime.load_kernels(self.model.device, [mod for st in self._stages for mod in st.modules])
 
     def _graph(self, k):
         g = self._graphs.get(k)
         if g is None:
-            for st in self._stages:
-                for mod in st.modules:
-                    wp.load_module(mod, device=self.model.device)
+            self.load_modules()  # loaded before the capture (which must not compile)
             with wp.ScopedCapture(device=self.model.device, force_module_load=False) as cap:
                 for _ in range(k):
                     self.step()
