@@ -369,7 +369,7 @@ def run_command(args):
         return _fail(f"{e.strerror or e}; nothing was run", EXIT_IO)
     from . import runtime
 
-    notices = runtime._notices
+    notices = runtime.notices()
     try:
         return _run_locked(args, case, total, recorder, human_bytes)
     finally:
@@ -400,7 +400,7 @@ def _run_locked(args, case, total, recorder, human_bytes):
     if not args.quiet:
         print(f"warpmps: {case.name} on {sim.device}: {sim.particle_count:,} particles (about {human_bytes(sim.memory_estimate)} of device memory), "
               f"d0 = {sim.model.d0:g} m, c = {sim.model.sound_speed:.4g} m/s, to t = {total:g} s", file=sys.stderr)
-    sim._signals = ("SIGINT", "SIGTERM")  # both stop the run cleanly after whole steps
+    sim.stop_signals = ("SIGINT", "SIGTERM")  # both stop the run cleanly after whole steps
     sim.on_batch = _estimate_printer(args.quiet)
     try:
         trip = sim.run(total - sim.time, progress=not args.quiet, raise_on_trip=False, outputs=recorder)

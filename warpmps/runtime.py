@@ -43,6 +43,11 @@ def set_notices(flag: bool):
     _notices = bool(flag)
 
 
+def notices() -> bool:
+    """Whether warpmps says when it compiles kernels (see :func:`set_notices`)."""
+    return _notices
+
+
 def _notice(text):
     if _notices:
         print(f"warpmps: {text}", file=sys.stderr, flush=True)

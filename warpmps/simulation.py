@@ -131,7 +131,7 @@ class Simulation:
         self.restarted_from = None  # the run file this simulation was restarted from
         self.interrupted = None  # why the last run stopped early (a signal's name), if it did
         self._stop_reason = None
-        self._signals = ("SIGINT",)  # signals that run() turns into a clean stop (the CLI adds SIGTERM)
+        self.stop_signals = ("SIGINT",)  # signal names that run() turns into a clean stop (the CLI adds SIGTERM)
         self.on_batch = None  # callable(sim, t_end) after each batch of steps (the CLI's run-time estimate)
         self.output_index = 0  # samples taken after the initial one (output time k = k * output_interval)
         self._sample()
@@ -266,7 +266,7 @@ class Simulation:
                 if user_cb is not None:
                     user_cb(sim)
         try:
-            with _stop_on_signals(self, self._signals):
+            with _stop_on_signals(self, self.stop_signals):
                 result = self._run(t_start, t_end, interval, progress, raise_on_trip, on_output)
             if self.interrupted is not None:  # stopped between steps by a signal: the outputs hold this state
                 if outputs is not None:
