@@ -39,7 +39,7 @@ def stage_times(sim, reps):
     """Each stage of the step launched alone reps times, synchronised (ms per launch)."""
     dev = sim.device
     br = {}
-    for st in sim.solver._stages:
+    for st in sim.solver.stage_list:
         st.run()
         wp.synchronize_device(dev)
         t0 = time.perf_counter()
@@ -82,7 +82,7 @@ def main():
         else:
             sim = build(n, args.device, frac, **overrides)
         dev = sim.device
-        sim.solver.time_end.fill_(1e9)
+        sim.solver.buffers.time_end.fill_(1e9)
         sim.solver.simulate(64 + 8 + 1 if dev.is_cuda else 2)  # compile, capture the graphs
         wp.synchronize_device(dev)
         builds0, fallbacks0 = sim.solver.neighbor_builds, sim.solver.neighbor_fallbacks

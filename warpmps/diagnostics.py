@@ -58,8 +58,10 @@ class ProbePressure(Diagnostic):
         self.probe_sum = wp.zeros(len(self.points), dtype=float, device=m.device)
         self.probe_weight = wp.zeros(len(self.points), dtype=float, device=m.device)
         s = solver.state
-        return Stage("probes", lambda: ops.launch_probe_pressure(m, solver.grid, s.particle_count, self.probe_x, s.dt, solver.x_star,
-                                                                 solver.p_new, self.probe_sum, self.probe_weight), [probes])
+        b = solver.buffers
+        return Stage("probes", lambda: ops.launch_probe_pressure(m, solver.grid, s.particle_count, self.probe_x, s.dt, b.particle_x_star,
+                                                                 b.particle_p_new, self.probe_sum, self.probe_weight), [probes],
+                     reads=("grid:particle_x_star", "dt", "particle_x_star", "particle_p_new"))
 
     def state(self):
         return {"sum": self.probe_sum.numpy(), "weight": self.probe_weight.numpy()}
@@ -398,14 +400,15 @@ class _SolidForcePass:
         m, s, solver = sim.model, sim.state, sim.solver
         id_lo, id_hi = self.resolve(sim)
         if self._out is None:
-            from .solver import contact_params
+            from .terms.contact import contact_params
 
             self._out = wp.zeros(4, dtype=wp.vec3, device=m.device)
             self._cp = contact_params(m, m.solver_config)
             self._mode = _GRADIENT_MODES[m.solver_config.pressure_gradient]
-        solver.grid.build(s.particle_x, solver.cell_size)
+        solver.build_grid(s.particle_x)
+        p_hat = solver.buffers.get("particle_p_hat", s.particle_p)  # read in the standard gradient's mode only
         ops.launch_deck_force(m, solver.grid, s.particle_count, self._cp, self._mode, id_lo, id_hi, s.particle_x, s.particle_p,
-                              solver.p_min, self._out, ref=self.ref)
+                              p_hat, self._out, ref=self.ref)
         self._last = self._out.numpy().astype(np.float64)
         self._count += 1
 

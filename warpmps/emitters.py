@@ -15,6 +15,10 @@ from .kernels import feeder, inflow, outflow
 from .model import KIND_NAMES
 from .solver import Stage
 
+EMITTER_READS = ("guard_key", "dt", "particle_count", "particle_x", "particle_v", "particle_p", "particle_n", "counters")
+"""What an emitter stage reads: the committed state, the guard key (no emission after a trip)."""
+EMITTER_WRITES = ("guard_key", "particle_count", "particle_x", "particle_v", "particle_p", "particle_n", "counters")
+
 
 class Inflow:
     """Soluble moving wall (kernels/inflow.py): the scene's ``inflow`` particles move at
@@ -29,8 +33,9 @@ class Inflow:
     def stage(self, solver):
         m, s = solver.model, solver.state
         self._count_before = wp.zeros(1, dtype=wp.int32, device=m.device)
-        return Stage("inflow", lambda: ops.launch_inflow(m, s, solver.guard_key, self._count_before, self.release_x, self.buffer_length,
-                                                         self.velocity), [inflow])
+        key = solver.buffers.guard_key
+        return Stage("inflow", lambda: ops.launch_inflow(m, s, key, self._count_before, self.release_x, self.buffer_length,
+                                                         self.velocity), [inflow], reads=EMITTER_READS, writes=EMITTER_WRITES)
 
 
 class Outflow:
@@ -48,8 +53,9 @@ class Outflow:
 
     def stage(self, solver):
         m, s = solver.model, solver.state
-        return Stage("outflow", lambda: ops.launch_outflow(m, s, solver.guard_key, self.x_out, self.z_out, self.x_far, self.x_back,
-                                                           self.y_lo, self.y_hi, self.z_floor), [outflow])
+        key = solver.buffers.guard_key
+        return Stage("outflow", lambda: ops.launch_outflow(m, s, key, self.x_out, self.z_out, self.x_far, self.x_back,
+                                                           self.y_lo, self.y_hi, self.z_floor), [outflow], reads=EMITTER_READS, writes=EMITTER_WRITES)
 
 
 class LogFeeder:
@@ -127,7 +133,9 @@ class LogFeeder:
         self._probe_top = wp.zeros(1, dtype=float, device=dev)
         self._probe_blocked = wp.zeros(1, dtype=wp.int32, device=dev)
         a = self._arrays
-        return Stage("feeder", lambda: ops.launch_feeder(m, s, solver.guard_key, a["release_time"], a["release_q"], a["release_v"],
+        key = solver.buffers.guard_key
+        return Stage("feeder", lambda: ops.launch_feeder(m, s, key, a["release_time"], a["release_q"], a["release_v"],
                                                          a["release_extent"], self.surface_ref, a["template_kind"], a["template_diameter"],
                                                          a["template_rest"], float(self.shape.density), self._probe_top, self._probe_blocked,
-                                                         self._feed), [feeder])
+                                                         self._feed), [feeder], reads=EMITTER_READS + ("time",),
+                     writes=EMITTER_WRITES + ("body_q", "body_v", "body_w", "body_L"))

@@ -12,10 +12,31 @@ import numpy as np
 import warp as wp
 
 from .kernels.common import MPSParams
+from .kernels.particles import Particles
 
 KIND_NAMES = {"fluid": 0, "wall": 1, "dummy": 2, "rigid": 3, "small_rigid": 4, "small_wall": 5, "inflow": 6, "removed": 7}
 """Particle kinds by name, and the integer code kernels use."""
 KIND_BY_CODE = {v: k for k, v in KIND_NAMES.items()}
+
+
+def record_fields(record_type):
+    """(name, Warp dtype) of each array field of a per-particle record struct, in declaration order."""
+    return [(name, var.type.dtype) for name, var in record_type.vars.items()]
+
+
+def make_record(record_type, capacity, values, device):
+    """A record_type struct whose arrays hold values[name] (numpy, [capacity] or [capacity, 3]),
+    zeros for a field not in values."""
+    rec = record_type()
+    for name, dtype in record_fields(record_type):
+        a = values.get(name)
+        setattr(rec, name, wp.zeros(capacity, dtype=dtype, device=device) if a is None else wp.array(a, dtype=dtype, device=device))
+    return rec
+
+
+def record_arrays(record_type, record):
+    """The arrays of a record_type struct instance, in declaration order."""
+    return [getattr(record, name) for name, _ in record_fields(record_type)]
 
 
 def weight_np(r, re):
@@ -48,6 +69,8 @@ class Model:
     """Static description of a particle system on one device.
 
     Attributes (arrays have shape [capacity]):
+        particles (:class:`.kernels.particles.Particles`): the per-particle record; the arrays
+            below are its fields (``particle_kind`` is ``particles.kind``, ...).
         particle_kind (int32): kind code, see KIND_NAMES.
         particle_diameter (float32, m): d_i.
         particle_volume (float32, m^3): V_i = d_i^3.
@@ -83,16 +106,20 @@ class Model:
             return out
 
         d = padded(diameter, np.float32, d0)
-        self.particle_kind = wp.array(padded(kind, np.int32, KIND_NAMES["dummy"]), dtype=wp.int32, device=self.device)
-        self.particle_diameter = wp.array(d, dtype=float, device=self.device)
-        self.particle_volume = wp.array(d.astype(np.float64) ** 3, dtype=float, device=self.device)
-        self.particle_density = wp.array(padded(density, np.float32, solver.rho0), dtype=float, device=self.device)
-        self.particle_body = wp.array(padded(body, np.int32, -1), dtype=wp.int32, device=self.device)
-        self.particle_id = wp.array(np.arange(self.capacity, dtype=np.int32), dtype=wp.int32, device=self.device)
         rest = np.zeros((n, 3)) if rest is None else np.asarray(rest, np.float64).reshape(n, 3)
         rest_padded = np.zeros((self.capacity, 3), np.float32)
         rest_padded[:n] = rest
-        self.particle_rest = wp.array(rest_padded, dtype=wp.vec3, device=self.device)
+        self.particles = make_record(Particles, self.capacity, {
+            "kind": padded(kind, np.int32, KIND_NAMES["dummy"]),
+            "diameter": d,
+            "volume": d.astype(np.float64) ** 3,
+            "density": padded(density, np.float32, solver.rho0),
+            "body": padded(body, np.int32, -1),
+            "id": np.arange(self.capacity, dtype=np.int32),
+            "rest": rest_padded,
+        }, self.device)
+        for name, _ in record_fields(Particles):  # model.particle_kind, ...: the record's arrays
+            setattr(self, "particle_" + name, getattr(self.particles, name))
 
         # rigid bodies
         self.body_count = 0 if body_mass is None else len(body_mass)
@@ -133,9 +160,17 @@ class Model:
         self.params = p
 
     def per_particle_arrays(self):
-        """Arrays permuted together when particles are reordered."""
-        return [self.particle_kind, self.particle_diameter, self.particle_volume, self.particle_density, self.particle_body, self.particle_id,
-                self.particle_rest]
+        """The arrays of the particle record (:class:`.kernels.particles.Particles`), permuted
+        together when particles are reordered and saved by checkpoints."""
+        return record_arrays(Particles, self.particles)
+
+    def nbr(self, nbr=None):
+        """nbr, or the disabled neighbour list of this device (the pair passes then query the grid)."""
+        if nbr is not None:
+            return nbr
+        from .terms.neighbors import no_neighbor_list
+
+        return no_neighbor_list(self.device)
 
     def kind_count(self, name: str) -> int:
         k = self.particle_kind.numpy()[: self.initial_count]

@@ -1,124 +1,17 @@
-"""Launch layer: the only place that calls ``wp.launch``.
+"""Launches of the kernels outside the step's terms: diagnostics, emitters, reordering and the
+builder's overlap check (the step's own launches live with their terms, :mod:`warpmps.terms`).
 
 Each function launches one kernel over the model's capacity (kernels skip inactive slots), on the
-model's device, inputs first and outputs last, as the kernels declare them.
+model's device, inputs first and outputs last, as the kernels declare them, through
+:func:`warpmps.launch.launch`.
 """
 
 from __future__ import annotations
 
 import warp as wp
 
-from .kernels import channel_gauges, deck_force, feeder, inflow, outflow
-from .kernels import body_pressure, collision, contact, damping, friction, rigid, gauges, guard, integration, neighbors, number_density, overlap, pressure, pressure_gradient, pressure_min, probes, reorder, timestep, viscosity
-
-
-def _launch(kernel, dim, inputs, outputs, device):
-    wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=device)
-
-
-_NO_LIST = {}
-
-
-def no_neighbor_list(device):
-    """A disabled :class:`NeighborList` (the passes query the hash grid); made once per device."""
-    key = str(device)
-    if key not in _NO_LIST:
-        _NO_LIST[key] = neighbor_list(1, 1, 0.0, 0.0, device, use=False)
-    return _NO_LIST[key]
-
-
-def neighbor_list(capacity, max_neighbors, radius, half_skin, device, use=True, lazy=False):
-    """A NeighborList of max_neighbors slots per particle (index is [max_neighbors, capacity]),
-    built within radius (m, the largest influence radius plus the skin), valid while no particle
-    has moved more than half_skin (m) from its build position; lazy: rebuilt only then."""
-    nl = neighbors.NeighborList()
-    nl.use = 1 if use else 0
-    nl.lazy = 1 if lazy else 0
-    nl.max_neighbors = int(max_neighbors)
-    nl.radius = float(radius)
-    nl.half_skin = float(half_skin)
-    nl.count = wp.zeros(capacity, dtype=wp.int32, device=device)
-    nl.index = wp.zeros((int(max_neighbors), capacity), dtype=wp.int32, device=device)
-    nl.x_ref = wp.zeros(capacity, dtype=wp.vec3, device=device)
-    nl.ok = wp.ones(1, dtype=wp.int32, device=device)
-    nl.stale = wp.ones(1, dtype=wp.int32, device=device)
-    nl.fallbacks = wp.zeros(1, dtype=wp.int32, device=device)
-    nl.builds = wp.zeros(1, dtype=wp.int32, device=device)
-    return nl
-
-
-def _nbr(model, nbr):
-    return nbr if nbr is not None else no_neighbor_list(model.device)
-
-
-def launch_build_neighbor_list(model, grid, count, x, nbr):
-    """Build the list on x (if due), then mark it fresh."""
-    _launch(neighbors.build_neighbor_list, model.capacity, [grid.id, count, model.particle_kind, model.particle_body, x], [nbr], model.device)
-    _launch(neighbors.neighbor_list_built, 1, [], [nbr], model.device)
-
-
-def launch_check_neighbor_list(model, count, x, nbr, invalidate=True):
-    _launch(neighbors.check_neighbor_list, model.capacity, [count, int(invalidate), model.particle_kind, x], [nbr], model.device)
-
-
-def launch_number_density(model, grid, count, x, n_out, nbr=None):
-    _launch(number_density.number_density, model.capacity,
-            [grid.id, count, model.params, _nbr(model, nbr), model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x],
-            [n_out], model.device)
-
-
-def launch_pressure(model, count, n, p_out):
-    _launch(pressure.pressure_eos, model.capacity, [count, model.params, model.particle_kind, n], [p_out], model.device)
-
-
-def launch_pressure_min(model, grid, count, x, p, p_min_out, nbr=None):
-    _launch(pressure_min.pressure_min, model.capacity,
-            [grid.id, count, model.params, _nbr(model, nbr), model.particle_kind, model.particle_body, model.particle_diameter, x, p], [p_min_out], model.device)
-
-
-def launch_pressure_gradient(model, grid, count, mode, alpha_rho_c_d, x, v, p, p_min, a_out, nbr=None):
-    _launch(pressure_gradient.pressure_gradient, model.capacity,
-            [grid.id, count, model.params, _nbr(model, nbr), int(mode), float(alpha_rho_c_d), model.d0, model.particle_kind, model.particle_body, model.particle_diameter,
-             model.particle_volume, model.particle_density, x, v, p, p_min], [a_out], model.device)
-
-
-def launch_viscosity(model, grid, count, x, v, a_out, nbr=None):
-    _launch(viscosity.viscosity, model.capacity,
-            [grid.id, count, model.params, _nbr(model, nbr), model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume, x, v], [a_out], model.device)
-
-
-def launch_predictor(model, count, dt, time, x, v, a_visc, x_star, v_star):
-    _launch(integration.predictor, model.capacity, [count, model.params, dt, time, model.particle_kind, x, v, a_visc], [x_star, v_star], model.device)
-
-
-def launch_corrector(model, count, dt, x_star, v_star, a_p, x_new, v_new):
-    _launch(integration.corrector, model.capacity, [count, dt, model.particle_kind, x_star, v_star, a_p], [x_new, v_new], model.device)
-
-
-def launch_commit(model, count, guard_key, x_new, v_new, n_new, p_new, x, v, n, p):
-    _launch(integration.commit, model.capacity, [count, guard_key, x_new, v_new, n_new, p_new], [x, v, n, p], model.device)
-
-
-def launch_advance_clock(model, guard_key, dt, time_end, x_new, v_new, time, step, trip_xv, trip_dt):
-    _launch(integration.advance_clock, 1, [guard_key, dt, time_end, x_new, v_new], [time, step, trip_xv, trip_dt], model.device)
-
-
-def launch_compute_dt(model, ts_params, time, time_end, guard_key, speed_max, dt):
-    _launch(timestep.compute_dt, 1, [ts_params, time, time_end, guard_key], [speed_max, dt], model.device)
-
-
-def launch_guard(model, count, speed_limit, x, v, p, speed_max, guard_key):
-    _launch(guard.guard, model.capacity, [count, model.domain_lo, model.domain_hi, float(speed_limit), model.particle_kind, x, v, p],
-            [speed_max, guard_key], model.device)
-
-
-def launch_speed_maximum(model, count, v, speed_max):
-    _launch(guard.speed_maximum, model.capacity, [count, model.particle_kind, v], [speed_max], model.device)
-
-
-def launch_collect_neighbors(model, grid, count, x, radius, max_neighbors, neighbor_count, neighbor_index):
-    _launch(neighbors.collect_neighbors, model.capacity, [grid.id, count, x, float(radius), int(max_neighbors)],
-            [neighbor_count, neighbor_index], model.device)
+from .kernels import channel_gauges, deck_force, feeder, gauges, inflow, outflow, overlap, probes, reorder
+from .launch import launch as _launch
 
 
 def launch_cell_keys(model, count, cell_size, dims, x, keys, values):
@@ -157,80 +50,8 @@ def launch_overlap(device, n, grid, count, fraction, d_max, diameter, x, overlap
     _launch(overlap.overlap, n, [grid.id, count, float(fraction), float(d_max), diameter, x], [overlap_count, overlap_first], device)
 
 
-def launch_collision(model, grid, count, alpha, restitution, dt, x, v, x_out, v_out):
-    _launch(collision.collision, model.capacity,
-            [grid.id, count, model.params, float(alpha), float(restitution), dt, model.particle_kind, model.particle_body, model.particle_diameter,
-             model.particle_volume, model.particle_density, x, v], [x_out, v_out], model.device)
-
-
-def launch_damping(model, count, t_damp, tau, time, dt, v):
-    _launch(damping.damping, model.capacity, [count, float(t_damp), float(tau), time, dt, model.particle_kind], [v], model.device)
-
-
-def launch_contact_count(model, grid, count, contact_params, x, body_contacts):
-    body_contacts.zero_()
-    _launch(contact.contact_count, model.capacity,
-            [grid.id, count, contact_params, model.particle_kind, model.particle_body, model.particle_diameter, x], [body_contacts], model.device)
-
-
-def body_arrays(model, body_q, body_contacts):
-    """The BodyArrays struct the contact kernels take."""
-    b = contact.BodyArrays()
-    b.particle_rest = model.particle_rest
-    b.body_q = body_q
-    b.body_mass = model.body_mass_array
-    b.body_inv_inertia = model.body_inv_inertia
-    b.body_contacts = body_contacts
-    return b
-
-
-def launch_contact(model, grid, count, contact_params, bodies, x, v, a_out):
-    _launch(contact.contact, model.capacity,
-            [grid.id, count, contact_params, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume,
-             model.particle_density, bodies, x, v], [a_out], model.device)
-
-
-def launch_friction(model, grid, count, contact_params, dt, bodies, x, v, a_out):
-    _launch(friction.friction, model.capacity,
-            [grid.id, count, contact_params, dt, model.particle_kind, model.particle_body, model.particle_diameter, model.particle_volume,
-             model.particle_density, bodies, x, v], [a_out], model.device)
-
-
-def launch_rigid_sum(model, count, dt, body_q, body_v, body_w, v, a_contact, a_friction, body_mass, body_momentum, body_angular_momentum):
-    body_mass.zero_()
-    body_momentum.zero_()
-    body_angular_momentum.zero_()
-    _launch(rigid.rigid_sum, model.capacity,
-            [count, dt, model.particle_body, model.particle_volume, model.particle_density, model.particle_rest, body_q, body_v, body_w, v, a_contact, a_friction],
-            [body_mass, body_momentum, body_angular_momentum], model.device)
-
-
-def launch_rigid_update(model, dt, body_q, body_v, body_w, body_L, body_mass, body_momentum, body_angular_momentum,
-                        body_q_new, body_v_new, body_w_new, body_L_new):
-    _launch(rigid.rigid_update, model.body_count,
-            [dt, model.body_inv_inertia, body_q, body_v, body_w, body_L, body_mass, body_momentum, body_angular_momentum],
-            [body_q_new, body_v_new, body_w_new, body_L_new], model.device)
-
-
-def launch_rigid_scatter(model, count, body_q_new, body_v_new, body_w_new, x_new, v_new):
-    _launch(rigid.rigid_scatter, model.capacity, [count, model.particle_body, model.particle_rest, body_q_new, body_v_new, body_w_new],
-            [x_new, v_new], model.device)
-
-
-def launch_body_commit(model, guard_key, body_q_new, body_v_new, body_w_new, body_L_new, body_q, body_v, body_w, body_L):
-    _launch(rigid.body_commit, model.body_count, [guard_key, body_q_new, body_v_new, body_w_new, body_L_new], [body_q, body_v, body_w, body_L],
-            model.device)
-
-
-def launch_body_pressure(model, grid, count, x, p):
-    """p is read (water particles) and written (body particles): see kernels/body_pressure.py."""
-    _launch(body_pressure.body_pressure, model.capacity, [grid.id, count, model.params, model.particle_kind, model.particle_diameter, x],
-            [p], model.device)
-
-
 def _particle_outputs(model, state):
-    return [model.particle_kind, model.particle_diameter, model.particle_volume, model.particle_density, model.particle_body, model.particle_id,
-            model.particle_rest, state.particle_x, state.particle_v, state.particle_p, state.particle_n]
+    return [model.particles, state.particles]
 
 
 def launch_inflow(model, state, guard_key, count_before, release_x, buffer_length, velocity):

@@ -200,7 +200,7 @@ class Simulation:
         if not isinstance(n, numbers.Integral) or isinstance(n, (bool, np.bool_)) or n < 1:
             raise ConfigError(f"n = {n!r} is not a number of steps: allowed an int >= 1")
         n = int(n)
-        self.solver.time_end.fill_(math.inf)
+        self.solver.buffers.time_end.fill_(math.inf)
         t0 = _time.perf_counter()
         try:
             self.solver.run_steps(n)

@@ -1,39 +1,12 @@
-"""Explicit-MPS solver: the ordered list of stages of one time step, built from the scene.
+"""Explicit-MPS solver: the step of the method as an ordered list of terms, built from the scene.
 
-One step, in the order of the method (BRIEF sections 2-3):
-
-    clock            dt from the CFL, sound-speed and viscous limits, on the device
-    grid             hash grid on x(t)                           (with viscosity or the neighbour list)
-    neighbors_moved  with lazy rebuilds: the list is due if a particle moved more than half the skin since it was built
-    neighbors        the step's neighbour list on x(t), radius plus skin (unless neighbor_list_size = 0); lazy: only when due
-    viscosity        nu <lap u> (eq. 3-4)                        (only if nu > 0)
-    predictor        u* = u + dt (nu lap u + g),  x* = x + dt u*
-    grid_predicted   hash grid on the predicted positions            (only with collisions)
-    collision        Koshizuka & Oka collision model -> (x*, u*)     (only with collisions)
-    grid_star        hash grid on x* (the passes' fallback where the list does not hold)
-    neighbors_check  the list stays in use on x* only if no particle moved more than half the skin
-    number_density   n*(x*) (eq. 8)
-    pressure         p = EOS(n*)
-    body_pressure    body particles take the water's extrapolated pressure (only with bodies and water)
-    pressure_min     p_hat (only for the "standard" gradient)
-    pressure_gradient a^p = -grad p / rho (eq. 2)
-    corrector        u(t+dt) = u* + dt a^p,  x(t+dt) = x* + dt^2 a^p
-    damping          initial-state velocity relaxation               (only if the scene asks)
-    contact_count    contact pairs per body                          (only with rigid bodies)
-    contact          solid contact between bodies and walls          (only with rigid bodies)
-    friction         eq. 9 friction at those contacts                (only with bodies and mu > 0)
-    rigid_sum        per-body mass, momentum, angular momentum (eq. 10-13, atomic reductions)
-    rigid_update     per-body centre of mass and quaternion (eq. 12-18)
-    rigid_scatter    body particles placed from the rest shape (eq. 19-21)
-    guard            non-finite / out of domain / too fast -> trip key; speed max for next dt
-    <scene stages>   e.g. probes
-    commit           copy the new state over the old unless the guard tripped; advance the clock
-    <emitters>       scene stages that add or remove particles, after the commit: inflow
-                     (soluble moving wall), outflow, log feeder (only where the scene has them)
-
-A stage the scene does not need is not in the list, so its kernel is neither launched nor
-compiled. The step allocates nothing and never reads back to the host, so on CUDA it is captured
-once into a CUDA graph and replayed.
+:data:`STEP` below is the step script: the terms of the method in their order (BRIEF sections
+2-3), each declared by the module that owns its kernel (:mod:`warpmps.terms`). A term the scene
+does not need (its ``needed(solver)`` is false) is left out, so its kernel is neither launched nor
+compiled. The Solver allocates every buffer the step's terms declare (:mod:`warpmps.buffers`),
+once, and checks that each buffer a term reads is written earlier in the step. The step
+allocates nothing and never reads back to the host, so on CUDA it is captured once into a CUDA
+graph and replayed. docs/architecture.md has the step as a table, and how to add a term.
 """
 
 from __future__ import annotations
@@ -45,10 +18,48 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from . import ops
-from .kernels import body_pressure, collision, common, contact, damping, friction, rigid, guard as guard_kernels, integration, neighbors, number_density, pressure, pressure_gradient, pressure_min, timestep, viscosity
+from . import buffers as step_buffers
+from .kernels import common
 from .kernels.timestep import TimestepParams
+from . import ops
 from .state import COUNTERS
+from .terms import (body_pressure, clock, collision, contact, damping, friction, grid, guard, integration, neighbors, number_density, pressure,
+                    pressure_gradient, pressure_min, rigid, viscosity)
+
+SCENE_STAGES = "<scene stages>"
+"""Where the scene's own stages (probes, gauges) go: after the guard, before the commit."""
+EMITTERS = "<emitters>"
+"""Where the scene's emitters (inflow, outflow, log feeder) go: after the commit."""
+
+STEP = (
+    clock.CLOCK,                 # dt from the CFL, sound-speed and viscous limits, on the device
+    grid.GRID_X,                 # hash grid on x(t)                               (with viscosity or the neighbour list)
+    neighbors.MOVED,             # lazy rebuilds: is the list due?
+    neighbors.BUILD,             # the step's neighbour list on x(t), radius plus skin
+    viscosity.TERM,              # nu <lap u> (eq. 3-4)                              (only if nu > 0)
+    integration.PREDICTOR,       # u* = u + dt (nu lap u + g),  x* = x + dt u*
+    grid.GRID_PREDICTED,         # hash grid on the predicted positions              (only with collisions)
+    collision.TERM,              # Koshizuka & Oka collision model -> (x*, u*)       (only with collisions)
+    grid.GRID_STAR,              # hash grid on x*
+    neighbors.CHECK,             # the list stays in use on x* only if no particle moved more than half the skin
+    number_density.TERM,         # n*(x*) (eq. 8)
+    pressure.TERM,               # p = EOS(n*)
+    body_pressure.TERM,          # body particles take the water's pressure        (only with bodies and water)
+    pressure_min.TERM,           # p_hat                                           (only for the "standard" gradient)
+    pressure_gradient.TERM,      # a^p = -grad p / rho (eq. 2)
+    integration.CORRECTOR,       # u(t+dt) = u* + dt a^p,  x(t+dt) = x* + dt^2 a^p
+    damping.TERM,                # initial-state velocity relaxation               (only if the scene asks)
+    contact.COUNT,               # contact pairs per body                          (only with rigid bodies)
+    contact.TERM,                # solid contact between bodies and walls
+    friction.TERM,               # eq. 9 friction at those contacts                (only with bodies and mu > 0)
+    rigid.SUM,                   # per-body mass, momentum, angular momentum (eq. 10-13)
+    rigid.UPDATE,                # per-body centre of mass and quaternion (eq. 12-18)
+    rigid.SCATTER,               # body particles placed from the rest shape (eq. 19-21)
+    guard.TERM,                  # non-finite / out of domain / too fast -> trip key; speed max for the next dt
+    SCENE_STAGES,                # e.g. probes
+    integration.COMMIT,          # copy the new state over the old unless the guard tripped; advance the clock
+    EMITTERS,                    # inflow (soluble moving wall), outflow, log feeder
+)
 
 CAUSES = {0: "non-finite value", 1: "particle left the domain", 2: "speed above the limit", 3: "particle capacity exhausted"}
 
@@ -66,28 +77,34 @@ class GuardTrip(RuntimeError):
         self.velocity = velocity
 
 
-def contact_params(model, cfg):
-    """The ContactParams struct of the contact and friction stages."""
-    cp = contact.ContactParams()
-    cp.pressure_scale = cfg.contact_stiffness * cfg.rho0 * model.sound_speed**2
-    cp.area_factor = cfg.friction_gamma * math.pi
-    cp.damping_ratio = cfg.contact_damping
-    cp.mu = cfg.friction_mu
-    cp.query_radius = 1.1 * model.d_max  # contact distances are at most d_max; 10 % slack for x_new vs the grid's x*
-    return cp
-
-
 @dataclass
 class Stage:
-    """One stage of the step: a name, the launches, and the Warp modules they need."""
+    """One stage of the step: a name, the launches, the Warp modules they need, and (optionally)
+    the buffers it reads and writes (checked like a term's)."""
 
     name: str
     run: callable
     modules: list = field(default_factory=list)
+    reads: tuple = ()
+    writes: tuple = ()
 
 
 class Solver:
-    """Advances a State of a Model in place, one explicit-MPS step at a time."""
+    """Advances a State of a Model in place, one explicit-MPS step at a time.
+
+    Public interface (what diagnostics, emitters and checkpoints use):
+        model, state, config: what it steps, and how.
+        buffers (:class:`warpmps.buffers.StepBuffers`): the step's buffers by name, e.g.
+            ``buffers.particle_x_star``, ``buffers.particle_p_new``, ``buffers.guard_key``;
+            ``buffers.get("particle_p_hat")`` is None unless the step computes it.
+        grid, cell_size (m): the hash grid the step's pair passes query; :meth:`build_grid`
+            builds it on other positions (outside the step).
+        neighbors: the step's neighbour list (``neighbors.use`` 0 when the step has none).
+        contact_params, body_arrays: the contact constants and body arrays (scenes with bodies).
+        stages: the names of the step's stages, in order.
+        steps_since_reorder, reorders: the reordering counters (saved by checkpoints with
+            :meth:`carried_state`, restored by :meth:`restore_carried_state`).
+    """
 
     def __init__(self, model, state, extra_stages=(), post_stages=()):
         """extra_stages: callables taking the solver and returning a Stage (or None), run after
@@ -102,22 +119,6 @@ class Solver:
         self.speed_limit = cfg.speed_limit if cfg.speed_limit is not None else model.sound_speed
         if cfg.dt_mode == "fixed":
             cfg.check_time_step(model.d0, model.sound_speed)
-
-        # scratch, allocated once
-        self.x_star = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.v_star = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.x_new = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.v_new = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.a_visc = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.a_p = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.n_new = wp.zeros(cap, dtype=float, device=dev)
-        self.p_new = wp.zeros(cap, dtype=float, device=dev)
-        self.p_min = self.p_new  # aliased unless the standard gradient needs its own array
-        self.speed_max = wp.zeros(1, dtype=float, device=dev)
-        self.guard_key = wp.full(1, common.NO_TRIP, dtype=wp.int32, device=dev)
-        self.time_end = wp.zeros(1, dtype=wp.float64, device=dev)
-        self.trip_xv = wp.zeros(2, dtype=wp.vec3, device=dev)
-        self.trip_dt = wp.zeros(1, dtype=float, device=dev)
         if cap >= 1 << 28:
             raise ValueError(f"capacity = {cap} particles: allowed below 2^28 (the guard key holds the slot in 28 bits)")
 
@@ -129,8 +130,8 @@ class Solver:
         # lazy rebuilds need the slots, kinds and count to stay as they were built: scenes whose
         # emitters add, convert or remove particles after the commit rebuild every step
         self.lazy_neighbors = cfg.neighbor_rebuild == "when_moved" and not post_stages
-        self.neighbors = (ops.neighbor_list(cap, cfg.neighbor_list_size, r_max + skin, 0.5 * skin, dev, lazy=self.lazy_neighbors)
-                          if cfg.neighbor_list_size > 0 else ops.no_neighbor_list(dev))
+        self.neighbors = (neighbors.neighbor_list(cap, cfg.neighbor_list_size, r_max + skin, 0.5 * skin, dev, lazy=self.lazy_neighbors)
+                          if cfg.neighbor_list_size > 0 else neighbors.no_neighbor_list(dev))
         if self.neighbors.use:
             # a disordered packing holds about the sphere's volume in particles, 4/3 pi (R/d)^3: a
             # list shorter than that sends most particles to the grid, paying for both
@@ -157,66 +158,64 @@ class Solver:
 
         if model.body_count:
             self._check_contact_stiffness()
-        self._stages = self._build_stages(list(extra_stages), list(post_stages))
+            self.contact_params = contact.contact_params(model, cfg)
+        self._zero_vec3 = None
+        self._stages = self._assemble(list(extra_stages), list(post_stages))
         self._graphs = {}
-        self._steps_since_reorder = 0
+        self.steps_since_reorder = 0
         self.reorders = 0
         # the initial speed for the first dt
-        ops.launch_speed_maximum(model, state.particle_count, state.particle_v, self.speed_max)
+        guard.launch_speed_maximum(model, state.particle_count, state.particle_v, self.buffers.speed_max)
 
-    # ------------------------------------------------------------------ stage list
-    def _build_stages(self, extra, post=()):
-        m, s, cfg = self.model, self.state, self.config
-        c = s.particle_count
-        st = []
-        st.append(Stage("clock", lambda: ops.launch_compute_dt(m, self.ts_params, s.time, self.time_end, self.guard_key, self.speed_max, s.dt), [timestep]))
-        nbr = self.neighbors
-        if cfg.nu > 0.0 or nbr.use:
-            st.append(Stage("grid", lambda: self.grid.build(s.particle_x, self.cell_size)))
-        if nbr.use and self.lazy_neighbors:
-            st.append(Stage("neighbors_moved", lambda: ops.launch_check_neighbor_list(m, c, s.particle_x, nbr, invalidate=False), [neighbors]))
-        if nbr.use:
-            st.append(Stage("neighbors", lambda: ops.launch_build_neighbor_list(m, self.grid, c, s.particle_x, nbr), [neighbors]))
-        if cfg.nu > 0.0:
-            st.append(Stage("viscosity", lambda: ops.launch_viscosity(m, self.grid, c, s.particle_x, s.particle_v, self.a_visc, nbr), [viscosity]))
-        if cfg.collision == "on":
-            # predictor -> (x_new, v_new) used as scratch; collision on their grid -> (x*, v*)
-            st.append(Stage("predictor", lambda: ops.launch_predictor(m, c, s.dt, s.time, s.particle_x, s.particle_v, self.a_visc, self.x_new, self.v_new), [integration]))
-            st.append(Stage("grid_predicted", lambda: self.grid.build(self.x_new, self.cell_size)))
-            st.append(Stage("collision", lambda: ops.launch_collision(m, self.grid, c, cfg.collision_distance, cfg.restitution, s.dt,
-                                                                       self.x_new, self.v_new, self.x_star, self.v_star), [collision]))
-        else:
-            st.append(Stage("predictor", lambda: ops.launch_predictor(m, c, s.dt, s.time, s.particle_x, s.particle_v, self.a_visc, self.x_star, self.v_star), [integration]))
-        st.append(Stage("grid_star", lambda: self.grid.build(self.x_star, self.cell_size)))
-        if nbr.use:
-            st.append(Stage("neighbors_check", lambda: ops.launch_check_neighbor_list(m, c, self.x_star, nbr), [neighbors]))
-        st.append(Stage("number_density", lambda: ops.launch_number_density(m, self.grid, c, self.x_star, self.n_new, nbr), [number_density]))
-        st.append(Stage("pressure", lambda: ops.launch_pressure(m, c, self.n_new, self.p_new), [pressure]))
-        if m.body_count and "fluid" in m.kinds_present:
-            st.append(Stage("body_pressure", lambda: ops.launch_body_pressure(m, self.grid, c, self.x_star, self.p_new), [body_pressure]))
-        mode = {"standard": 0, "symmetric": 1, "conservative": 2}[cfg.pressure_gradient]
-        if mode == 0:
-            self.p_min = wp.zeros(m.capacity, dtype=float, device=m.device)
-            st.append(Stage("pressure_min", lambda: ops.launch_pressure_min(m, self.grid, c, self.x_star, self.p_new, self.p_min, nbr), [pressure_min]))
-        arcd = cfg.artificial_viscosity * cfg.rho0 * m.sound_speed * m.d0
-        st.append(Stage("pressure_gradient", lambda: ops.launch_pressure_gradient(m, self.grid, c, mode, arcd, self.x_star, self.v_star,
-                                                                                  self.p_new, self.p_min, self.a_p, nbr), [pressure_gradient]))
-        st.append(Stage("corrector", lambda: ops.launch_corrector(m, c, s.dt, self.x_star, self.v_star, self.a_p, self.x_new, self.v_new), [integration]))
-        if cfg.damping_time > 0.0:
-            st.append(Stage("damping", lambda: ops.launch_damping(m, c, cfg.damping_time, cfg.damping_tau, s.time, s.dt, self.v_new), [damping]))
-        if m.body_count:
-            st += self._rigid_stages()
-        st.append(Stage("guard", lambda: ops.launch_guard(m, c, self.speed_limit, self.x_new, self.v_new, self.p_new, self.speed_max, self.guard_key), [guard_kernels]))
-        for make in extra:  # scene stages: callables solver -> Stage or None
-            stage = make(self)
-            if stage is not None:
-                st.append(stage)
-        st.append(Stage("commit", self._commit, [integration, rigid] if m.body_count else [integration]))
-        for make in post:
-            stage = make(self)
-            if stage is not None:
-                st.append(stage)
-        return st
+    # ------------------------------------------------------------------ assembling the step
+    def _assemble(self, extra, post):
+        """The step's stages: the needed terms of STEP, the scene's stages and emitters in their
+        places; every declared buffer allocated once, and the read-after-write order checked."""
+        terms = []
+        for t in STEP:
+            if t is SCENE_STAGES or t is EMITTERS:
+                terms.append(t)
+            elif t.needed(self):
+                terms.append(t)
+        decl = [(t.name, t.reads_of(self), t.writes_of(self)) for t in terms if not isinstance(t, str)]
+        own = [b for t in terms if not isinstance(t, str) for b in t.buffers]
+        specs = step_buffers.declared_buffers(decl, own)
+        specs.update({n: b for n, b in step_buffers.CATALOGUE.items() if b.carried})  # the clock and the guard's
+        self.buffers = step_buffers.StepBuffers(specs, self.model.capacity, max(self.model.body_count, 1), self.model.device)
+        if self.model.body_count:
+            self.body_arrays = contact.body_arrays(self.model, self.state.body_q, self.buffers.body_contacts)
+        stages, checked = [], []
+        for t in terms:
+            if t is SCENE_STAGES or t is EMITTERS:
+                for make in (extra if t is SCENE_STAGES else post):  # callables solver -> Stage or None
+                    stage = make(self)
+                    if stage is not None:
+                        stages.append(stage)
+                        checked.append((stage.name, tuple(stage.reads), tuple(stage.writes)))
+                continue
+            stages.append(Stage(t.name, t.make(self), list(t.modules_of(self)), t.reads_of(self), t.writes_of(self)))
+            checked.append((t.name, stages[-1].reads, stages[-1].writes))
+        step_buffers.check_order(checked)
+        return stages
+
+    def array(self, name):
+        """The array called name: a step buffer or a State array (particle_x, body_q, dt, ...)."""
+        if name in self.buffers:
+            return getattr(self.buffers, name)
+        return getattr(self.state, name)
+
+    @property
+    def zero_vec3(self):
+        """A zero vec3 array [capacity], for a term whose optional input is absent (no viscosity,
+        no friction); allocated once, when the step is assembled."""
+        if self._zero_vec3 is None:
+            self._zero_vec3 = wp.zeros(self.model.capacity, dtype=wp.vec3, device=self.model.device)
+        return self._zero_vec3
+
+    def build_grid(self, x):
+        """Build the solver's hash grid on the positions x (m) (outside the step: a diagnostic
+        that sums pairs on the committed state)."""
+        self.grid.build(x, self.cell_size)
 
     def _check_contact_stiffness(self):
         """A contact of stiffness k_n = k rho0 c^2 gamma pi d on a particle of mass rho_b d^3 is a
@@ -238,42 +237,37 @@ class Solver:
             raise ConfigError(f"contact_stiffness = {cfg.contact_stiffness:g} is above the stable bound for the lightest body "
                               f"(density {rho_min:g} kg/m^3) at a time-step number {c_num:g}: allowed (0, {k_max:.4g}]")
 
-    def _rigid_stages(self):
-        m, s, cfg = self.model, self.state, self.config
-        c, dev, cap, nb = s.particle_count, m.device, m.capacity, max(m.body_count, 1)
-        cp = self.contact_params = contact_params(m, cfg)
-        self.a_contact = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.a_friction = wp.zeros(cap, dtype=wp.vec3, device=dev)
-        self.body_q_new = wp.zeros(nb, dtype=wp.transform, device=dev)
-        self.body_v_new = wp.zeros(nb, dtype=wp.vec3, device=dev)
-        self.body_w_new = wp.zeros(nb, dtype=wp.vec3, device=dev)
-        self.body_L_new = wp.zeros(nb, dtype=wp.vec3, device=dev)
-        self.body_mass_sum = wp.zeros(nb, dtype=float, device=dev)
-        self.body_momentum = wp.zeros(nb, dtype=wp.vec3, device=dev)
-        self.body_angular_momentum = wp.zeros(nb, dtype=wp.vec3, device=dev)
-        self.body_contacts = wp.zeros(nb, dtype=wp.int32, device=dev)
-        self.body_arrays = ops.body_arrays(m, s.body_q, self.body_contacts)
-        st = [Stage("contact_count", lambda: ops.launch_contact_count(m, self.grid, c, cp, self.x_new, self.body_contacts), [contact]),
-              Stage("contact", lambda: ops.launch_contact(m, self.grid, c, cp, self.body_arrays, self.x_new, self.v_new, self.a_contact), [contact])]
-        if cfg.friction_mu > 0.0:
-            st.append(Stage("friction", lambda: ops.launch_friction(m, self.grid, c, cp, s.dt, self.body_arrays, self.x_new, self.v_new,
-                                                                    self.a_friction), [friction]))
-        st.append(Stage("rigid_sum", lambda: ops.launch_rigid_sum(m, c, s.dt, s.body_q, s.body_v, s.body_w, self.v_new, self.a_contact, self.a_friction,
-                                                                  self.body_mass_sum, self.body_momentum, self.body_angular_momentum), [rigid]))
-        st.append(Stage("rigid_update", lambda: ops.launch_rigid_update(m, s.dt, s.body_q, s.body_v, s.body_w, s.body_L, self.body_mass_sum, self.body_momentum,
-                                                                        self.body_angular_momentum, self.body_q_new, self.body_v_new,
-                                                                        self.body_w_new, self.body_L_new), [rigid]))
-        st.append(Stage("rigid_scatter", lambda: ops.launch_rigid_scatter(m, c, self.body_q_new, self.body_v_new, self.body_w_new,
-                                                                          self.x_new, self.v_new), [rigid]))
-        return st
+    # ------------------------------------------------------------------ what a checkpoint holds
+    def carried_state(self):
+        """What the solver carries from step to step besides the State: {name: numpy array} of
+        the speed maximum and, with a lazy neighbour list, its build positions and flags, and the
+        reordering counters (ints). A checkpoint saves it; :meth:`restore_carried_state` puts it back."""
+        out = {"speed_max": self.buffers.speed_max.numpy(), "steps_since_reorder": self.steps_since_reorder, "reorders": self.reorders}
+        nbr = self.neighbors
+        if nbr.use and self.lazy_neighbors:  # the lazy list's build positions: a restart rebuilds the same list, so the run continues bit for bit
+            out["neighbor_list"] = {name: getattr(nbr, name).numpy() for name in ("x_ref", "ok", "stale", "fallbacks", "builds")}
+        return out
 
-    def _commit(self):
-        m, s = self.model, self.state
-        if m.body_count:
-            ops.launch_body_commit(m, self.guard_key, self.body_q_new, self.body_v_new, self.body_w_new, self.body_L_new,
-                                   s.body_q, s.body_v, s.body_w, s.body_L)
-        ops.launch_commit(m, s.particle_count, self.guard_key, self.x_new, self.v_new, self.n_new, self.p_new, s.particle_x, s.particle_v, s.particle_n, s.particle_p)
-        ops.launch_advance_clock(m, self.guard_key, s.dt, self.time_end, self.x_new, self.v_new, s.time, s.step, self.trip_xv, self.trip_dt)
+    def restore_carried_state(self, carried):
+        """Put back what :meth:`carried_state` returned (after the State has been restored)."""
+        def put(arr, values):
+            arr.assign(wp.array(np.asarray(values), dtype=arr.dtype, device=arr.device))
+
+        m, s, nbr = self.model, self.state, self.neighbors
+        put(self.buffers.speed_max, carried["speed_max"])
+        lst = carried.get("neighbor_list")
+        if nbr.use and lst is not None:
+            n = int(s.particle_count.numpy()[0])
+            xr = s.particle_x.numpy().copy()
+            xr[:n] = np.asarray(lst["x_ref"])[:n]
+            x_ref = wp.array(xr, dtype=wp.vec3, device=m.device)
+            self.build_grid(x_ref)
+            nbr.stale.fill_(1)
+            neighbors.launch_build_neighbor_list(m, self.grid, s.particle_count, x_ref, nbr)  # the list as it was built, on its build positions
+            for name in ("ok", "stale", "fallbacks", "builds"):
+                put(getattr(nbr, name), lst[name])
+        self.steps_since_reorder = int(carried["steps_since_reorder"])
+        self.reorders = int(carried["reorders"])
 
     @property
     def neighbor_builds(self):
@@ -290,6 +284,11 @@ class Solver:
     def stages(self):
         """Names of the stages of one step, in order."""
         return [st.name for st in self._stages]
+
+    @property
+    def stage_list(self):
+        """The Stage objects of one step, in order (``run()`` launches one: benchmarks time them)."""
+        return list(self._stages)
 
     # ------------------------------------------------------------------ stepping
     def step(self):
@@ -346,7 +345,7 @@ class Solver:
         """Step until the clock reaches t_target (s), or until ``should_stop()`` says so between
         batches of steps (an interrupt: whole steps only). Raises GuardTrip on a guard trip."""
         s = self.state
-        self.time_end.fill_(float(t_target))
+        self.buffers.time_end.fill_(float(t_target))
         taken = 0
         while True:
             self.check_guard()
@@ -358,7 +357,7 @@ class Solver:
                 dt = self._dt_estimate()
             n = max(1, min(int(math.ceil((t_target - t) / dt)), 256))
             if self.config.reorder_interval:
-                n = max(1, min(n, self.config.reorder_interval - self._steps_since_reorder))
+                n = max(1, min(n, self.config.reorder_interval - self.steps_since_reorder))
             if max_steps is not None:
                 n = min(n, max_steps - taken)
                 if n <= 0:
@@ -376,11 +375,11 @@ class Solver:
         """Launch n steps, reordering the particles whenever reorder_interval steps have passed."""
         interval = self.config.reorder_interval
         while n > 0:
-            k = min(n, interval - self._steps_since_reorder) if interval else n
+            k = min(n, interval - self.steps_since_reorder) if interval else n
             self.simulate(k)
             n -= k
-            self._steps_since_reorder += k
-            if interval and self._steps_since_reorder >= interval:
+            self.steps_since_reorder += k
+            if interval and self.steps_since_reorder >= interval:
                 self.check_guard()
                 self.reorder()
 
@@ -392,15 +391,15 @@ class Solver:
 
     def check_guard(self):
         """Raise GuardTrip if the guard tripped (one small read from the device)."""
-        key = int(self.guard_key.numpy()[0])
+        key = int(self.buffers.guard_key.numpy()[0])
         if key == common.NO_TRIP:
             return
         cause_code, slot = divmod(key, 1 << 28)
         s, m = self.state, self.model
         step = int(s.step.numpy()[0]) + 1
-        time = float(s.time.numpy()[0]) + float(self.trip_dt.numpy()[0])
+        time = float(s.time.numpy()[0]) + float(self.buffers.trip_dt.numpy()[0])
         pid = int(m.particle_id.numpy()[slot])
-        x, v = self.trip_xv.numpy()
+        x, v = self.buffers.trip_xv.numpy()
         cause = CAUSES[cause_code]
         detail = ""
         if cause_code == 3:
@@ -444,7 +443,7 @@ class Solver:
             c = s.counters.numpy()
             c[COUNTERS["pending_removed"]] = 0
             s.counters.assign(wp.array(c, dtype=wp.int32, device=m.device))
-        self._steps_since_reorder = 0
+        self.steps_since_reorder = 0
         self.reorders += 1
         if self.neighbors.use:
             self.neighbors.stale.fill_(1)  # the slots moved: the list must be rebuilt

@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .kernels.particles import ParticleState
+from .model import make_record, record_arrays, record_fields
+
 
 COUNTERS = {"added": 0, "removed": 1, "inflow_to_fluid": 2, "fluid_removed": 3, "next_id": 4, "logs_released": 5, "pending_removed": 6}
 """Index of each event counter in ``State.counters`` (particles added, removed, inflow particles
@@ -16,6 +19,8 @@ class State:
     """Time-dependent arrays on the model's device.
 
     Attributes:
+        particles (:class:`.kernels.particles.ParticleState`): the per-particle state record;
+            the four arrays below are its fields (``particle_x`` is ``particles.x``, ...).
         particle_x (vec3, m): positions.
         particle_v (vec3, m/s): velocities.
         particle_p (float32, Pa): pressure of the last step.
@@ -45,10 +50,9 @@ class State:
             xs[n:, 2] = -1.0e4
         vs = np.zeros((cap, 3), dtype=np.float32)
         vs[:n] = v
-        self.particle_x = wp.array(xs, dtype=wp.vec3, device=dev)
-        self.particle_v = wp.array(vs, dtype=wp.vec3, device=dev)
-        self.particle_p = wp.zeros(cap, dtype=float, device=dev)
-        self.particle_n = wp.zeros(cap, dtype=float, device=dev)
+        self.particles = make_record(ParticleState, cap, {"x": xs, "v": vs}, dev)
+        for name, _ in record_fields(ParticleState):  # state.particle_x, ...: the record's arrays
+            setattr(self, "particle_" + name, getattr(self.particles, name))
         self.particle_count = wp.array([n], dtype=wp.int32, device=dev)
         self.time = wp.zeros(1, dtype=wp.float64, device=dev)
         self.step = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -71,5 +75,6 @@ class State:
         self.body_L = body_array(body_L, 3, wp.vec3, 0.0)
 
     def per_particle_arrays(self):
-        """Arrays permuted together when particles are reordered."""
-        return [self.particle_x, self.particle_v, self.particle_p, self.particle_n]
+        """The arrays of the particle-state record (:class:`.kernels.particles.ParticleState`),
+        permuted together when particles are reordered and saved by checkpoints."""
+        return record_arrays(ParticleState, self.particles)

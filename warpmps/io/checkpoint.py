@@ -16,9 +16,12 @@ import numpy as np
 import warp as wp
 
 from ..config import Case
+from ..kernels.particles import ParticleState, Particles
+from ..model import record_fields
 
-PARTICLE_MODEL = ("particle_kind", "particle_diameter", "particle_volume", "particle_density", "particle_body", "particle_id", "particle_rest")
-PARTICLE_STATE = ("particle_x", "particle_v", "particle_p", "particle_n")
+PARTICLE_MODEL = tuple("particle_" + name for name, _ in record_fields(Particles))
+"""Datasets of the particle record (model.particle_kind, ...), one per field."""
+PARTICLE_STATE = tuple("particle_" + name for name, _ in record_fields(ParticleState))
 CLOCK = ("particle_count", "time", "step", "dt", "counters")
 BODY_STATE = ("body_q", "body_v", "body_w", "body_L")
 
@@ -36,15 +39,14 @@ def write_checkpoint(sim, group):
         group.create_dataset(name, data=getattr(s, name).numpy(), compression="gzip", compression_opts=1)
     for name in CLOCK + BODY_STATE:
         group.create_dataset(name, data=getattr(s, name).numpy())
-    group.create_dataset("speed_max", data=solver.speed_max.numpy())
-    nbr = solver.neighbors
-    if nbr.use and solver.lazy_neighbors:  # the lazy list's build positions: a restart rebuilds the same list, so the run continues bit for bit
+    carried = solver.carried_state()
+    group.create_dataset("speed_max", data=carried["speed_max"])
+    if "neighbor_list" in carried:
         ng = group.create_group("neighbor_list")
-        ng.create_dataset("x_ref", data=nbr.x_ref.numpy(), compression="gzip", compression_opts=1)
-        for name in ("ok", "stale", "fallbacks", "builds"):
-            ng.create_dataset(name, data=getattr(nbr, name).numpy())
-    group.attrs["steps_since_reorder"] = solver._steps_since_reorder
-    group.attrs["reorders"] = solver.reorders
+        for name, values in carried["neighbor_list"].items():
+            ng.create_dataset(name, data=values, **({"compression": "gzip", "compression_opts": 1} if name == "x_ref" else {}))
+    group.attrs["steps_since_reorder"] = carried["steps_since_reorder"]
+    group.attrs["reorders"] = carried["reorders"]
     group.attrs["wall_time_s"] = sim.wall_time
     group.attrs["output_index"] = sim.output_index
     diag = group.create_group("diagnostics")
@@ -90,23 +92,10 @@ def read_checkpoint(sim, f):
         _set(getattr(m, name), g[name][...])
     for name in PARTICLE_STATE + CLOCK + BODY_STATE:
         _set(getattr(s, name), g[name][...])
-    _set(solver.speed_max, g["speed_max"][...])
-    nbr = solver.neighbors
-    if nbr.use and "neighbor_list" in g:
-        from .. import ops
-
-        ng = g["neighbor_list"]
-        n = int(g["particle_count"][0])
-        xr = g["particle_x"][...].copy()
-        xr[:n] = ng["x_ref"][:n]
-        x_ref = wp.array(xr, dtype=wp.vec3, device=m.device)
-        solver.grid.build(x_ref, solver.cell_size)
-        nbr.stale.fill_(1)
-        ops.launch_build_neighbor_list(m, solver.grid, s.particle_count, x_ref, nbr)  # the list as it was built, on its build positions
-        for name in ("ok", "stale", "fallbacks", "builds"):
-            _set(getattr(nbr, name), ng[name][...])
-    solver._steps_since_reorder = int(g.attrs["steps_since_reorder"])
-    solver.reorders = int(g.attrs["reorders"])
+    carried = {"speed_max": g["speed_max"][...], "steps_since_reorder": int(g.attrs["steps_since_reorder"]), "reorders": int(g.attrs["reorders"])}
+    if "neighbor_list" in g:
+        carried["neighbor_list"] = {name: g["neighbor_list"][name][...] for name in g["neighbor_list"]}
+    solver.restore_carried_state(carried)
     sim.wall_time = float(g.attrs["wall_time_s"])
     sim.output_index = int(g.attrs["output_index"])
     for d in sim.diagnostics:

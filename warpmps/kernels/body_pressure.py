@@ -20,36 +20,67 @@ so the pressure array is both read and written.
 import warp as wp
 
 from .common import FLUID, RIGID, MPSParams, weight
+from .pair_loop import pair_kernel
+from .particles import Particles
 
 
-@wp.kernel
-def body_pressure(
-    grid: wp.uint64,
-    count: wp.array(dtype=wp.int32),
-    params: MPSParams,
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_x: wp.array(dtype=wp.vec3),
-    particle_p: wp.array(dtype=float),
-):
-    i = wp.tid()
-    if i >= count[0] or particle_kind[i] != RIGID:
-        return
-    xi = particle_x[i]
-    rei = params.re_ratio * particle_diameter[i]
-    s = float(0.0)
-    sw = float(0.0)
-    for j in wp.hash_grid_query(grid, xi, rei):
-        rij = particle_x[j] - xi  # distance first (see number_density); w = 0 beyond r_ei
-        r2 = wp.dot(rij, rij)
-        if not (r2 < rei * rei) or j >= count[0] or particle_kind[j] != FLUID:
-            continue
-        r = wp.sqrt(r2)
-        w = weight(r, rei)
-        if w > 0.0:
-            s += w * particle_p[j]
-            sw += w
+@wp.struct
+class Inputs:
+    count: wp.array(dtype=wp.int32)  # active particles [1]
+    params: MPSParams
+    props: Particles
+    x: wp.array(dtype=wp.vec3)  # positions (m)
+    p: wp.array(dtype=float)  # pressure (Pa): the water's is read
+
+
+@wp.struct
+class Outputs:
+    p: wp.array(dtype=float)  # pressure (Pa): the body particles' is written (the same array as Inputs.p)
+
+
+@wp.struct
+class Mean:
+    x: wp.vec3
+    radius: float  # r_ei (m)
+    skip: int
+    s: float  # sum of w p_j
+    sw: float  # sum of w
+
+
+@wp.func
+def begin(inp: Inputs, out: Outputs, i: int):
+    s = Mean()
+    s.skip = 0
+    if inp.props.kind[i] != RIGID:
+        s.skip = 1
+        return s
+    s.x = inp.x[i]
+    s.radius = inp.params.re_ratio * inp.props.diameter[i]
+    s.s = 0.0
+    s.sw = 0.0
+    return s
+
+
+@wp.func
+def pair(inp: Inputs, s: Mean, i: int, j: int, rij: wp.vec3, r2: float):
+    """Adds w p_j and w for a water particle j."""
+    if inp.props.kind[j] != FLUID:
+        return s
+    r = wp.sqrt(r2)
+    w = weight(r, s.radius)
+    t = s
+    if w > 0.0:
+        t.s = s.s + w * inp.p[j]
+        t.sw = s.sw + w
+    return t
+
+
+@wp.func
+def finish(inp: Inputs, out: Outputs, s: Mean, i: int):
     p = float(0.0)
-    if sw > 0.0:
-        p = s / sw
-    particle_p[i] = p
+    if s.sw > 0.0:
+        p = s.s / s.sw
+    out.p[i] = p
+
+
+body_pressure = pair_kernel("body_pressure", Inputs, Outputs, Mean, begin, pair, finish, use_list=False)

@@ -14,64 +14,95 @@ dissipates the energy of close approaches, which explicit pressure alone does no
 import warp as wp
 
 from .common import MPSParams, interacts, is_moving
+from .pair_loop import pair_kernel
+from .particles import Particles
 
 
-@wp.kernel
-def collision(
-    grid: wp.uint64,
-    count: wp.array(dtype=wp.int32),
-    params: MPSParams,
-    alpha: float,
-    restitution: float,
-    dt: wp.array(dtype=float),
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_volume: wp.array(dtype=float),
-    particle_density: wp.array(dtype=float),
-    particle_x: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    particle_x_out: wp.array(dtype=wp.vec3),
-    particle_v_out: wp.array(dtype=wp.vec3),
-):
-    i = wp.tid()
-    xi = particle_x[i]
-    vi = particle_v[i]
-    if i >= count[0] or dt[0] <= 0.0:  # inactive slots pass through; a zero step changes nothing
-        particle_x_out[i] = xi
-        particle_v_out[i] = vi
-        return
-    ki = particle_kind[i]
-    bi = particle_body[i]
-    if not is_moving(ki):
-        particle_x_out[i] = xi
-        particle_v_out[i] = vi
-        return
-    di = particle_diameter[i]
-    mi = particle_density[i] * particle_volume[i]
-    dv = wp.vec3(0.0)
+@wp.struct
+class Inputs:
+    count: wp.array(dtype=wp.int32)  # active particles [1]
+    params: MPSParams
+    alpha: float  # collision distance over (d_i + d_j) / 2
+    restitution: float  # e
+    dt: wp.array(dtype=float)  # the step (s) [2]
+    props: Particles
+    x: wp.array(dtype=wp.vec3)  # predicted positions (m)
+    v: wp.array(dtype=wp.vec3)  # predicted velocities (m/s)
+
+
+@wp.struct
+class Outputs:
+    x: wp.array(dtype=wp.vec3)  # positions after the collisions (m)
+    v: wp.array(dtype=wp.vec3)  # velocities after the collisions (m/s)
+
+
+@wp.struct
+class Sum:
+    x: wp.vec3
+    radius: float
+    skip: int
+    kind: int
+    body: int
+    v: wp.vec3
+    diameter: float
+    mass: float  # m_i = rho_i V_i (kg)
+    dv: wp.vec3  # the velocity change
+
+
+@wp.func
+def passthrough(inp: Inputs, out: Outputs, i: int):
+    """Inactive slots, particles that do not move, and a zero step keep x and v."""
+    out.x[i] = inp.x[i]
+    out.v[i] = inp.v[i]
+
+
+@wp.func
+def begin(inp: Inputs, out: Outputs, i: int):
+    s = Sum()
+    s.kind = inp.props.kind[i]
+    s.skip = 0
+    if inp.dt[0] <= 0.0 or not is_moving(s.kind):
+        passthrough(inp, out, i)
+        s.skip = 1
+        return s
+    s.x = inp.x[i]
+    s.v = inp.v[i]
+    s.body = inp.props.body[i]
+    s.diameter = inp.props.diameter[i]
+    s.mass = inp.props.density[i] * inp.props.volume[i]
+    s.dv = wp.vec3(0.0)
     # the largest collision distance of i: alpha (d_i + d_max) / 2, with d_max = query_radius / re_ratio
     # (widened by 1e-4 so that float32 rounding of that quotient never cuts a partner of size d_max);
     # querying with it visits only the cells that can hold a colliding partner
-    cut = 1.0001 * alpha * 0.5 * (di + params.query_radius / params.re_ratio)
-    for j in wp.hash_grid_query(grid, xi, cut):
-        rij = particle_x[j] - xi  # distance first (see number_density)
-        r2 = wp.dot(rij, rij)
-        if not (r2 < cut * cut) or j == i or j >= count[0]:
-            continue
-        kj = particle_kind[j]
-        if not interacts(ki, kj, bi, particle_body[j]):
-            continue
-        r = wp.sqrt(r2)
-        lim = alpha * 0.5 * (di + particle_diameter[j])
-        if r < lim and r > 0.0:
-            e = rij / r
-            un = wp.dot(particle_v[j] - vi, e)
-            if un < 0.0:
-                frac = float(1.0)
-                if is_moving(kj):
-                    mj = particle_density[j] * particle_volume[j]
-                    frac = mj / (mi + mj)
-                dv += ((1.0 + restitution) * frac * un) * e
-    particle_v_out[i] = vi + dv
-    particle_x_out[i] = xi + dt[0] * dv
+    s.radius = 1.0001 * inp.alpha * 0.5 * (s.diameter + inp.params.query_radius / inp.params.re_ratio)
+    return s
+
+
+@wp.func
+def pair(inp: Inputs, s: Sum, i: int, j: int, rij: wp.vec3, r2: float):
+    """Adds (1 + e) m_j / (m_i + m_j) u_n e_ij for an approaching interacting pair closer than alpha d_ij."""
+    kj = inp.props.kind[j]
+    if not interacts(s.kind, kj, s.body, inp.props.body[j]):
+        return s
+    r = wp.sqrt(r2)
+    lim = inp.alpha * 0.5 * (s.diameter + inp.props.diameter[j])
+    t = s
+    if r < lim and r > 0.0:
+        e = rij / r
+        un = wp.dot(inp.v[j] - s.v, e)
+        if un < 0.0:
+            frac = float(1.0)
+            if is_moving(kj):
+                mj = inp.props.density[j] * inp.props.volume[j]
+                frac = mj / (s.mass + mj)
+            t.dv = s.dv + ((1.0 + inp.restitution) * frac * un) * e
+    return t
+
+
+@wp.func
+def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
+    out.v[i] = s.v + s.dv
+    out.x[i] = s.x + inp.dt[0] * s.dv
+
+
+collision = pair_kernel("collision", Inputs, Outputs, Sum, begin, pair, finish, inactive=passthrough, use_list=False)

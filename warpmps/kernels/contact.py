@@ -33,6 +33,8 @@ The output is an acceleration a_i = sum_j F_ij / m_i, projected onto the bodies 
 import warp as wp
 
 from .common import FLUID, REMOVED, RIGID, SMALL_RIGID, weight
+from .pair_loop import pair_kernel
+from .particles import Particles
 
 
 @wp.struct
@@ -95,63 +97,93 @@ def pair_contact_mass(bodies: BodyArrays, i: int, body_i: int, j: int, kind_j: i
     return mi
 
 
+@wp.struct
+class Inputs:
+    """What the contact, contact-count and friction passes read."""
+
+    count: wp.array(dtype=wp.int32)  # active particles [1]
+    params: ContactParams
+    dt: wp.array(dtype=float)  # the step (s) [2] (friction)
+    props: Particles
+    bodies: BodyArrays
+    x: wp.array(dtype=wp.vec3)  # positions (m)
+    v: wp.array(dtype=wp.vec3)  # velocities (m/s)
+
+
+@wp.struct
+class Sum:
+    x: wp.vec3
+    radius: float  # the largest contact distance (m)
+    skip: int
+    kind: int
+    body: int
+    v: wp.vec3
+    diameter: float
+    mass: float  # m_i = rho_i V_i (kg)
+    count: int  # contact pairs (contact_count)
+    f: wp.vec3  # the force sum (N)
+
+
 @wp.func
-def contact_pair(
-    i: int,
-    j: int,
-    n: int,
-    kind_i: int,
-    body_i: int,
-    x_i: wp.vec3,
-    d_i: float,
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_x: wp.array(dtype=wp.vec3),
-):
-    """The pair geometry that contact_count, contact and friction share: whether j (a neighbour
-    slot of i among n active ones) is in contact with i (solids of different bodies, or a body and a
-    wall, closer than d_ij = (d_i + d_j) / 2), with r = |x_j - x_i| (m), d_ij (m) and e_ij = (x_j -
-    x_i) / r. Returns (1 or 0, r, d_ij, e_ij)."""
-    if j == i or j >= n:
+def contact_pair(inp: Inputs, s: Sum, j: int, rij: wp.vec3):
+    """The pair geometry that contact_count, contact and friction share: whether j is in contact
+    with i (solids of different bodies, or a body and a wall, closer than d_ij = (d_i + d_j) / 2),
+    with r = |x_j - x_i| (m), d_ij (m) and e_ij = (x_j - x_i) / r. Returns (1 or 0, r, d_ij, e_ij)."""
+    if not in_contact(s.kind, inp.props.kind[j], s.body, inp.props.body[j]):
         return 0, 0.0, 0.0, wp.vec3(0.0)
-    if not in_contact(kind_i, particle_kind[j], body_i, particle_body[j]):
-        return 0, 0.0, 0.0, wp.vec3(0.0)
-    rij = particle_x[j] - x_i
     r = wp.length(rij)
-    dij = 0.5 * (d_i + particle_diameter[j])
+    dij = 0.5 * (s.diameter + inp.props.diameter[j])
     if r < dij and r > 0.0:
         return 1, r, dij, rij / r
     return 0, r, dij, wp.vec3(0.0)
 
 
-@wp.kernel
-def contact_count(
-    grid: wp.uint64,
-    count: wp.array(dtype=wp.int32),
-    params: ContactParams,
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_x: wp.array(dtype=wp.vec3),
-    body_contacts: wp.array(dtype=wp.int32),
-):
-    """N_b += the number of contact pairs (r < d_ij) of each body particle (atomic add)."""
-    i = wp.tid()
-    if i >= count[0]:
-        return
-    ki = particle_kind[i]
-    if not is_body(ki):
-        return
-    bi = particle_body[i]
-    xi = particle_x[i]
-    di = particle_diameter[i]
-    c = int(0)
-    for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        hit, r, dij, e = contact_pair(i, j, count[0], ki, bi, xi, di, particle_kind, particle_body, particle_diameter, particle_x)
-        c += hit
-    if c > 0:
-        wp.atomic_add(body_contacts, bi, c)
+@wp.func
+def begin_body(inp: Inputs, i: int):
+    """Sum of a body particle i (skip = 1 for any other particle)."""
+    s = Sum()
+    s.kind = inp.props.kind[i]
+    s.skip = 0
+    if not is_body(s.kind):
+        s.skip = 1
+        return s
+    s.body = inp.props.body[i]
+    s.x = inp.x[i]
+    s.v = inp.v[i]
+    s.diameter = inp.props.diameter[i]
+    s.mass = inp.props.density[i] * inp.props.volume[i]
+    s.radius = inp.params.query_radius
+    s.count = 0
+    s.f = wp.vec3(0.0)
+    return s
+
+
+@wp.struct
+class CountOutputs:
+    body_contacts: wp.array(dtype=wp.int32)  # N_b, contact pairs per body (must be zeroed first)
+
+
+@wp.func
+def count_begin(inp: Inputs, out: CountOutputs, i: int):
+    return begin_body(inp, i)
+
+
+@wp.func
+def count_pair(inp: Inputs, s: Sum, i: int, j: int, rij: wp.vec3, r2: float):
+    hit, r, dij, e = contact_pair(inp, s, j, rij)
+    t = s
+    t.count = s.count + hit
+    return t
+
+
+@wp.func
+def count_finish(inp: Inputs, out: CountOutputs, s: Sum, i: int):
+    if s.count > 0:
+        wp.atomic_add(out.body_contacts, s.body, s.count)
+
+
+contact_count = pair_kernel("contact_count", Inputs, CountOutputs, Sum, count_begin, count_pair, count_finish, use_list=False)
+"""N_b += the number of contact pairs (r < d_ij) of each body particle (atomic add)."""
 
 
 @wp.func
@@ -170,38 +202,34 @@ def normal_force(params: ContactParams, r: float, d_ij: float, m_ij: float, u_n:
     return wp.max(contact_pressure(params, r, d_ij) * area - cn * u_n, 0.0)
 
 
-@wp.kernel
-def contact(
-    grid: wp.uint64,
-    count: wp.array(dtype=wp.int32),
-    params: ContactParams,
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_volume: wp.array(dtype=float),
-    particle_density: wp.array(dtype=float),
-    bodies: BodyArrays,
-    particle_x: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    particle_a: wp.array(dtype=wp.vec3),
-):
-    i = wp.tid()
-    if i >= count[0]:
-        return
-    ki = particle_kind[i]
-    if not is_body(ki):
-        particle_a[i] = wp.vec3(0.0)
-        return
-    bi = particle_body[i]
-    xi = particle_x[i]
-    vi = particle_v[i]
-    di = particle_diameter[i]
-    mi = particle_density[i] * particle_volume[i]
-    f = wp.vec3(0.0)
-    for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        hit, r, dij, e = contact_pair(i, j, count[0], ki, bi, xi, di, particle_kind, particle_body, particle_diameter, particle_x)
-        if hit == 0:
-            continue
-        mij = pair_contact_mass(bodies, i, bi, j, particle_kind[j], particle_body[j], e)
-        f -= normal_force(params, r, dij, mij, wp.dot(particle_v[j] - vi, e)) * e
-    particle_a[i] = f / mi
+@wp.struct
+class Outputs:
+    a: wp.array(dtype=wp.vec3)  # sum_j F_ij / m_i (m/s^2)
+
+
+@wp.func
+def contact_begin(inp: Inputs, out: Outputs, i: int):
+    s = begin_body(inp, i)
+    if s.skip != 0:
+        out.a[i] = wp.vec3(0.0)
+    return s
+
+
+@wp.func
+def contact_pair_force(inp: Inputs, s: Sum, i: int, j: int, rij: wp.vec3, r2: float):
+    """Adds the normal force F_ij of a contact pair."""
+    hit, r, dij, e = contact_pair(inp, s, j, rij)
+    if hit == 0:
+        return s
+    mij = pair_contact_mass(inp.bodies, i, s.body, j, inp.props.kind[j], inp.props.body[j], e)
+    t = s
+    t.f = s.f - normal_force(inp.params, r, dij, mij, wp.dot(inp.v[j] - s.v, e)) * e
+    return t
+
+
+@wp.func
+def contact_finish(inp: Inputs, out: Outputs, s: Sum, i: int):
+    out.a[i] = s.f / s.mass
+
+
+contact = pair_kernel("contact", Inputs, Outputs, Sum, contact_begin, contact_pair_force, contact_finish, use_list=False)

@@ -20,6 +20,7 @@ writes them. At most one log is released per step.
 import warp as wp
 
 from .common import CAUSE_SHIFT, FLUID, NO_TRIP, is_body_kind
+from .particles import ParticleState, Particles, clear_particle
 from .inflow import C_ADDED, C_NEXT_ID, C_RELEASED, CAPACITY_CAUSE
 
 
@@ -114,17 +115,8 @@ def feeder_place(
     template_diameter: wp.array(dtype=float),
     template_rest: wp.array(dtype=wp.vec3),
     density: float,
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_volume: wp.array(dtype=float),
-    particle_density: wp.array(dtype=float),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_id: wp.array(dtype=wp.int32),
-    particle_rest: wp.array(dtype=wp.vec3),
-    particle_x: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    particle_p: wp.array(dtype=float),
-    particle_n: wp.array(dtype=float),
+    props: Particles,
+    state: ParticleState,
 ):
     m = wp.tid()
     if feed[0] == 0:
@@ -132,14 +124,13 @@ def feeder_place(
     slot = feed[1] + m
     k = feed[2]
     d = template_diameter[m]
-    particle_kind[slot] = template_kind[m]
-    particle_diameter[slot] = d
-    particle_volume[slot] = d * d * d
-    particle_density[slot] = density
-    particle_body[slot] = k
-    particle_id[slot] = feed[3] + m
-    particle_rest[slot] = template_rest[m]
-    particle_x[slot] = wp.transform_point(body_q[k], template_rest[m])
-    particle_v[slot] = release_v[k]
-    particle_p[slot] = 0.0
-    particle_n[slot] = 0.0
+    clear_particle(props, state, slot)
+    props.kind[slot] = template_kind[m]
+    props.diameter[slot] = d
+    props.volume[slot] = d * d * d
+    props.density[slot] = density
+    props.body[slot] = k
+    props.id[slot] = feed[3] + m
+    props.rest[slot] = template_rest[m]
+    state.x[slot] = wp.transform_point(body_q[k], template_rest[m])
+    state.v[slot] = release_v[k]

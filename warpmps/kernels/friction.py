@@ -19,51 +19,44 @@ the default mu = 0.25 and gamma = 0.2, mu gamma pi = 0.157 as in the paper. Anti
 
 import warp as wp
 
-from .contact import BodyArrays, ContactParams, contact_pair, is_body, normal_force, pair_contact_mass
+from .contact import Inputs, Outputs, Sum, begin_body, contact_pair, normal_force, pair_contact_mass
+from .pair_loop import pair_kernel
 
 
-@wp.kernel
-def friction(
-    grid: wp.uint64,
-    count: wp.array(dtype=wp.int32),
-    params: ContactParams,
-    dt: wp.array(dtype=float),
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_volume: wp.array(dtype=float),
-    particle_density: wp.array(dtype=float),
-    bodies: BodyArrays,
-    particle_x: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    particle_a: wp.array(dtype=wp.vec3),
-):
-    i = wp.tid()
-    if i >= count[0]:
-        return
-    ki = particle_kind[i]
-    h = dt[0]
-    if not is_body(ki) or h <= 0.0:
-        particle_a[i] = wp.vec3(0.0)
-        return
-    bi = particle_body[i]
-    xi = particle_x[i]
-    vi = particle_v[i]
-    di = particle_diameter[i]
-    mi = particle_density[i] * particle_volume[i]
-    f = wp.vec3(0.0)
-    for j in wp.hash_grid_query(grid, xi, params.query_radius):
-        hit, r, dij, e = contact_pair(i, j, count[0], ki, bi, xi, di, particle_kind, particle_body, particle_diameter, particle_x)
-        if hit == 0:
-            continue
-        kj = particle_kind[j]
-        u = particle_v[j] - vi
-        xi_t = u - wp.dot(u, e) * e
-        slip = wp.length(xi_t)
-        if slip <= 0.0:
-            continue
-        normal = normal_force(params, r, dij, pair_contact_mass(bodies, i, bi, j, kj, particle_body[j], e), wp.dot(u, e))
-        mij = pair_contact_mass(bodies, i, bi, j, kj, particle_body[j], xi_t / slip)
-        ft = wp.min(params.mu * normal, mij * slip / h)
-        f += (ft / slip) * xi_t
-    particle_a[i] = f / mi
+@wp.func
+def begin(inp: Inputs, out: Outputs, i: int):
+    s = begin_body(inp, i)
+    if s.skip == 0 and inp.dt[0] <= 0.0:
+        s.skip = 1
+    if s.skip != 0:
+        out.a[i] = wp.vec3(0.0)
+    return s
+
+
+@wp.func
+def pair(inp: Inputs, s: Sum, i: int, j: int, rij: wp.vec3, r2: float):
+    """Adds the friction force of a contact pair that slips."""
+    hit, r, dij, e = contact_pair(inp, s, j, rij)
+    if hit == 0:
+        return s
+    kj = inp.props.kind[j]
+    bj = inp.props.body[j]
+    u = inp.v[j] - s.v
+    xi_t = u - wp.dot(u, e) * e
+    slip = wp.length(xi_t)
+    if slip <= 0.0:
+        return s
+    normal = normal_force(inp.params, r, dij, pair_contact_mass(inp.bodies, i, s.body, j, kj, bj, e), wp.dot(u, e))
+    mij = pair_contact_mass(inp.bodies, i, s.body, j, kj, bj, xi_t / slip)
+    ft = wp.min(inp.params.mu * normal, mij * slip / inp.dt[0])
+    t = s
+    t.f = s.f + (ft / slip) * xi_t
+    return t
+
+
+@wp.func
+def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
+    out.a[i] = s.f / s.mass
+
+
+friction = pair_kernel("friction", Inputs, Outputs, Sum, begin, pair, finish, use_list=False)

@@ -19,6 +19,7 @@ get fresh ids, and are counted in ``counters``.
 import warp as wp
 
 from .common import CAUSE_SHIFT, FLUID, INFLOW, NO_TRIP
+from .particles import ParticleState, Particles, copy_particle
 
 # counters (int32): see warpmps.state.COUNTERS
 C_ADDED = wp.constant(0)
@@ -46,17 +47,8 @@ def inflow(
     buffer_length: float,
     velocity: wp.vec3,
     capacity: int,
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_volume: wp.array(dtype=float),
-    particle_density: wp.array(dtype=float),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_id: wp.array(dtype=wp.int32),
-    particle_rest: wp.array(dtype=wp.vec3),
-    particle_x: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    particle_p: wp.array(dtype=float),
-    particle_n: wp.array(dtype=float),
+    props: Particles,
+    state: ParticleState,
     count: wp.array(dtype=wp.int32),
     counters: wp.array(dtype=wp.int32),
     guard_out: wp.array(dtype=wp.int32),
@@ -64,31 +56,23 @@ def inflow(
     """Move the buffer by U dt; a particle past x_r becomes water and is replaced upstream.
     guard_out is the guard key (written on a capacity overflow, cause 3)."""
     i = wp.tid()
-    if i >= count_before[0] or guard_key[0] != NO_TRIP or particle_kind[i] != INFLOW:
+    if i >= count_before[0] or guard_key[0] != NO_TRIP or props.kind[i] != INFLOW:
         return
-    x = particle_x[i] + dt[0] * velocity
+    x = state.x[i] + dt[0] * velocity
     if x[0] < release_x:
-        particle_x[i] = x
-        particle_v[i] = velocity
+        state.x[i] = x
+        state.v[i] = velocity
         return
     slot = wp.atomic_add(count, 0, 1)
     if slot >= capacity:
         wp.atomic_add(count, 0, -1)
         wp.atomic_min(guard_out, 0, CAPACITY_CAUSE * CAUSE_SHIFT + i)
         return
-    particle_kind[i] = FLUID
-    particle_x[i] = x
-    particle_v[i] = velocity
-    particle_kind[slot] = INFLOW
-    particle_diameter[slot] = particle_diameter[i]
-    particle_volume[slot] = particle_volume[i]
-    particle_density[slot] = particle_density[i]
-    particle_body[slot] = -1
-    particle_id[slot] = wp.atomic_add(counters, C_NEXT_ID, 1)
-    particle_rest[slot] = wp.vec3(0.0)
-    particle_x[slot] = x - wp.vec3(buffer_length, 0.0, 0.0)
-    particle_v[slot] = velocity
-    particle_p[slot] = particle_p[i]
-    particle_n[slot] = particle_n[i]
+    state.x[i] = x
+    state.v[i] = velocity
+    copy_particle(props, state, i, slot)  # the new buffer particle: the old one's copy, one buffer length upstream
+    props.kind[i] = FLUID
+    props.id[slot] = wp.atomic_add(counters, C_NEXT_ID, 1)
+    state.x[slot] = x - wp.vec3(buffer_length, 0.0, 0.0)
     wp.atomic_add(counters, C_ADDED, 1)
     wp.atomic_add(counters, C_TO_FLUID, 1)

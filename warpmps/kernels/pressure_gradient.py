@@ -13,91 +13,100 @@ so explicit pressure conserves energy instead of slowly pumping it into still wa
 w / r^2 form of eq. 2 does (docs/validation.md). rho_i is the particle's own
 density (water or log), so buoyancy on a log comes from this term. Only fluid and rigid particles
 are accelerated; dummy particles do not enter the sum. With ``alpha_rho_c_d`` > 0 the artificial
-viscous pressure q_ij of :mod:`.artificial_viscosity` is added to P_ij. The sum runs over the
-shared neighbour list where it holds all of i's neighbours, else over the hash grid.
+viscous pressure q_ij of :mod:`.artificial_viscosity` is added to P_ij. The pairs are visited by
+the shared neighbour loop (:mod:`.pair_loop`). p_hat is read in the ``standard`` mode only.
 """
 
 import warp as wp
 
 from .artificial_viscosity import viscous_pressure
-from .common import DUMMY, MPSParams, is_moving, interacts, weight
-from .neighbors import NeighborList, listed
+from .common import DUMMY, MPSParams, interacts, is_moving, weight
+from .pair_loop import pair_kernel
+from .particles import Particles
+
+
+@wp.struct
+class Inputs:
+    count: wp.array(dtype=wp.int32)  # active particles [1]
+    params: MPSParams
+    mode: int  # 0 standard, 1 symmetric, 2 conservative
+    alpha_rho_c_d: float  # artificial viscosity alpha rho0 c d0 (Pa s, :mod:`.artificial_viscosity`); 0: off
+    d0: float  # reference diameter (m)
+    props: Particles
+    x: wp.array(dtype=wp.vec3)  # positions (m)
+    v: wp.array(dtype=wp.vec3)  # velocities (m/s)
+    p: wp.array(dtype=float)  # pressure (Pa)
+    p_hat: wp.array(dtype=float)  # local minimum pressure (Pa), read in mode 0 only
+
+
+@wp.struct
+class Outputs:
+    a: wp.array(dtype=wp.vec3)  # -grad p / rho (m/s^2)
+
+
+@wp.struct
+class Sum:
+    x: wp.vec3
+    radius: float  # r_ei (m)
+    skip: int
+    kind: int
+    body: int
+    v: wp.vec3  # u_i (m/s)
+    p: float  # p_i (Pa)
+    p_ref: float  # p_hat_i (Pa, mode 0)
+    g: wp.vec3  # the sum
 
 
 @wp.func
-def pair_term(i: int, j: int, ki: int, bi: int, xi: wp.vec3, vi: wp.vec3, pi: float, p_ref: float, rei: float, count: int,
-              mode: int, alpha_rho_c_d: float, d0: float,
-              particle_kind: wp.array(dtype=wp.int32), particle_body: wp.array(dtype=wp.int32),
-              particle_volume: wp.array(dtype=float), particle_x: wp.array(dtype=wp.vec3),
-              particle_v: wp.array(dtype=wp.vec3), particle_p: wp.array(dtype=float)):
-    """(P_ij / r^2) V_j w r_ij, the pair's term of eq. 2's sum (zero for a pair out of range or
-    not interacting)."""
-    rij = particle_x[j] - xi  # distance first: most grid candidates are out of range; w = 0 beyond r_ei
-    r2 = wp.dot(rij, rij)
-    if not (r2 < rei * rei) or j == i or j >= count:
-        return wp.vec3(0.0)
-    kj = particle_kind[j]
-    if kj == DUMMY or not interacts(ki, kj, bi, particle_body[j]):
-        return wp.vec3(0.0)
+def begin(inp: Inputs, out: Outputs, i: int):
+    s = Sum()
+    s.kind = inp.props.kind[i]
+    s.body = inp.props.body[i]
+    s.skip = 0
+    if not is_moving(s.kind):
+        out.a[i] = wp.vec3(0.0)
+        s.skip = 1
+        return s
+    s.x = inp.x[i]
+    s.radius = inp.params.re_ratio * inp.props.diameter[i]
+    s.p = inp.p[i]
+    s.p_ref = 0.0
+    if inp.mode == 0:
+        s.p_ref = inp.p_hat[i]
+    s.v = inp.v[i]
+    s.g = wp.vec3(0.0)
+    return s
+
+
+@wp.func
+def pair(inp: Inputs, s: Sum, i: int, j: int, rij: wp.vec3, r2: float):
+    """Adds (P_ij / r^2) V_j w r_ij, the pair's term of eq. 2's sum, for an interacting non-dummy j."""
+    kj = inp.props.kind[j]
+    if kj == DUMMY or not interacts(s.kind, kj, s.body, inp.props.body[j]):
+        return s
     r = wp.sqrt(r2)
-    w = weight(r, rei)
+    w = weight(r, s.radius)
     if w <= 0.0:
-        return wp.vec3(0.0)
-    pij = particle_p[j] - p_ref
-    if mode != 0:
-        pij = pi + particle_p[j]
-    if mode == 2:
-        w = rei / r
-    if alpha_rho_c_d > 0.0:
-        pij += viscous_pressure(alpha_rho_c_d, d0, rij, particle_v[j] - vi)
-    return (pij / r2 * particle_volume[j] * w) * rij
+        return s
+    pij = inp.p[j] - s.p_ref
+    if inp.mode != 0:
+        pij = s.p + inp.p[j]
+    if inp.mode == 2:
+        w = s.radius / r
+    if inp.alpha_rho_c_d > 0.0:
+        pij += viscous_pressure(inp.alpha_rho_c_d, inp.d0, rij, inp.v[j] - s.v)
+    t = s
+    t.g = s.g + (pij / r2 * inp.props.volume[j] * w) * rij
+    return t
 
 
-@wp.kernel
-def pressure_gradient(
-    grid: wp.uint64,
-    count: wp.array(dtype=wp.int32),
-    params: MPSParams,
-    nbr: NeighborList,
-    mode: int,
-    alpha_rho_c_d: float,
-    d0: float,
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_volume: wp.array(dtype=float),
-    particle_density: wp.array(dtype=float),
-    particle_x: wp.array(dtype=wp.vec3),
-    particle_v: wp.array(dtype=wp.vec3),
-    particle_p: wp.array(dtype=float),
-    particle_p_min: wp.array(dtype=float),
-    particle_a: wp.array(dtype=wp.vec3),
-):
-    i = wp.tid()
-    n = count[0]
-    if i >= n:
-        return
-    ki = particle_kind[i]
-    bi = particle_body[i]
-    if not is_moving(ki):
-        particle_a[i] = wp.vec3(0.0)
-        return
-    xi = particle_x[i]
-    rei = params.re_ratio * particle_diameter[i]
-    pi = particle_p[i]
-    p_ref = particle_p_min[i]
-    vi = particle_v[i]
-    g = wp.vec3(0.0)
-    if listed(nbr, i):
-        for k in range(nbr.count[i]):
-            g += pair_term(i, nbr.index[k, i], ki, bi, xi, vi, pi, p_ref, rei, n, mode, alpha_rho_c_d, d0,
-                           particle_kind, particle_body, particle_volume, particle_x, particle_v, particle_p)
-    else:
-        for j in wp.hash_grid_query(grid, xi, rei):
-            g += pair_term(i, j, ki, bi, xi, vi, pi, p_ref, rei, n, mode, alpha_rho_c_d, d0,
-                           particle_kind, particle_body, particle_volume, particle_x, particle_v, particle_p)
-    norm = params.n0
-    if mode == 2:
-        norm = params.n0_grad
-    g = g * (params.dim / (particle_volume[i] * norm))
-    particle_a[i] = -g / particle_density[i]
+@wp.func
+def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
+    norm = inp.params.n0
+    if inp.mode == 2:
+        norm = inp.params.n0_grad
+    g = s.g * (inp.params.dim / (inp.props.volume[i] * norm))
+    out.a[i] = -g / inp.props.density[i]
+
+
+pressure_gradient = pair_kernel("pressure_gradient", Inputs, Outputs, Sum, begin, pair, finish)

@@ -2,57 +2,71 @@
 
     p_hat_i = min( p_i, min_{j : r_ij < r_ei} p_j )
 
-over the particles that carry pressure. Used by the ``standard`` variant of eq. 2. Iterates over the
-shared neighbour list where it holds all of i's neighbours, else over the hash grid.
+over the particles that carry pressure and that i sees. Used by the ``standard`` variant of eq. 2.
+The pairs are visited by the shared neighbour loop (:mod:`.pair_loop`).
 """
 
 import warp as wp
 
 from .common import DUMMY, MPSParams, sees
-from .neighbors import NeighborList, listed
+from .pair_loop import pair_kernel
+from .particles import Particles
+
+
+@wp.struct
+class Inputs:
+    count: wp.array(dtype=wp.int32)  # active particles [1]
+    params: MPSParams
+    props: Particles
+    x: wp.array(dtype=wp.vec3)  # positions (m)
+    p: wp.array(dtype=float)  # pressure (Pa)
+
+
+@wp.struct
+class Outputs:
+    p_hat: wp.array(dtype=float)  # local minimum pressure (Pa)
+
+
+@wp.struct
+class Min:
+    x: wp.vec3
+    radius: float
+    skip: int
+    kind: int
+    body: int
+    p: float  # the minimum so far (Pa)
 
 
 @wp.func
-def lower(pm: float, i: int, j: int, ki: int, bi: int, xi: wp.vec3, rei: float, count: int,
-          particle_kind: wp.array(dtype=wp.int32), particle_body: wp.array(dtype=wp.int32),
-          particle_x: wp.array(dtype=wp.vec3), particle_p: wp.array(dtype=float)):
-    """min(pm, p_j) if j is a pressure neighbour of i within r_ei, else pm."""
-    rij = particle_x[j] - xi  # distance first: most grid candidates are out of range
-    if not (wp.dot(rij, rij) < rei * rei) or j == i or j >= count:
-        return pm
-    kj = particle_kind[j]
-    if kj == DUMMY or not sees(ki, kj, bi, particle_body[j]):
-        return pm
-    return wp.min(pm, particle_p[j])
+def begin(inp: Inputs, out: Outputs, i: int):
+    s = Min()
+    s.kind = inp.props.kind[i]
+    s.body = inp.props.body[i]
+    s.p = inp.p[i]
+    s.skip = 0
+    if s.kind == DUMMY:  # no sums of its own
+        out.p_hat[i] = s.p
+        s.skip = 1
+        return s
+    s.x = inp.x[i]
+    s.radius = inp.params.re_ratio * inp.props.diameter[i]
+    return s
 
 
-@wp.kernel
-def pressure_min(
-    grid: wp.uint64,
-    count: wp.array(dtype=wp.int32),
-    params: MPSParams,
-    nbr: NeighborList,
-    particle_kind: wp.array(dtype=wp.int32),
-    particle_body: wp.array(dtype=wp.int32),
-    particle_diameter: wp.array(dtype=float),
-    particle_x: wp.array(dtype=wp.vec3),
-    particle_p: wp.array(dtype=float),
-    particle_p_min: wp.array(dtype=float),
-):
-    i = wp.tid()
-    n = count[0]
-    if i >= n:
-        return
-    ki = particle_kind[i]
-    bi = particle_body[i]
-    pm = particle_p[i]
-    if ki != DUMMY:
-        xi = particle_x[i]
-        rei = params.re_ratio * particle_diameter[i]
-        if listed(nbr, i):
-            for k in range(nbr.count[i]):
-                pm = lower(pm, i, nbr.index[k, i], ki, bi, xi, rei, n, particle_kind, particle_body, particle_x, particle_p)
-        else:
-            for j in wp.hash_grid_query(grid, xi, rei):
-                pm = lower(pm, i, j, ki, bi, xi, rei, n, particle_kind, particle_body, particle_x, particle_p)
-    particle_p_min[i] = pm
+@wp.func
+def pair(inp: Inputs, s: Min, i: int, j: int, rij: wp.vec3, r2: float):
+    """min(p_hat, p_j) for a non-dummy j that i sees within r_ei."""
+    kj = inp.props.kind[j]
+    if kj == DUMMY or not sees(s.kind, kj, s.body, inp.props.body[j]):
+        return s
+    t = s
+    t.p = wp.min(s.p, inp.p[j])
+    return t
+
+
+@wp.func
+def finish(inp: Inputs, out: Outputs, s: Min, i: int):
+    out.p_hat[i] = s.p
+
+
+pressure_min = pair_kernel("pressure_min", Inputs, Outputs, Min, begin, pair, finish)

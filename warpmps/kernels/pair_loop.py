@@ -1,0 +1,66 @@
+"""The neighbour loop of the pair passes, written once.
+
+Every pair pass of the step sums, for each active particle i, a term over the particles j within
+a radius of it: number density (eq. 8), p_hat, the pressure gradient (eq. 2), viscosity (eq. 3-4),
+collision, body pressure, and the solid contact passes (contact count, contact, friction). They
+differ only in what they do per i and per pair; :func:`pair_kernel` writes the loop and its pair
+filter once and makes a kernel of a pass from its three Warp functions:
+
+    s = begin(inp, out, i)           per active particle: a struct ``s`` with at least the fields
+                                     ``x`` (vec3, m: the query centre), ``radius`` (float, m) and
+                                     ``skip`` (int: 1 when ``begin`` has written i's result itself)
+    s = pair(inp, s, i, j, r_ij, r2) for every candidate j != i, j < count, with
+                                     r_ij = x_j - x_i and r2 = |r_ij|^2 < radius^2
+    finish(inp, out, s, i)           writes i's result
+
+``inp`` (a struct with at least ``count``, the active count [1], and ``x``, the positions [capacity]
+the candidates are read from) and ``out`` (a struct of output arrays) are the pass's own. The
+candidates are the step's neighbour list where it holds all of i's neighbours
+(:func:`.neighbors.listed`), else the hash grid's cells within ``radius``; the list changes which
+candidates are visited, never the set of pairs summed, and the order of a sum is the order of
+the candidates (so results are those of the loops each pass used to write out). The distance is
+tested first, as ``not (r2 < radius^2)``: most grid candidates are out of range and are rejected
+after reading one position, and a non-finite distance is rejected too.
+"""
+
+import warp as wp
+
+from .neighbors import NeighborList, listed
+
+
+def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None, use_list=True):
+    """The kernel ``name(grid, nbr, inp, out)`` of a pair pass (see the module docstring), over
+    one thread per particle slot; inputs, outputs and state are the struct types of ``inp``,
+    ``out`` and ``s``. inactive(inp, out, i), if given, runs for the slots i >= count
+    (e.g. to pass them through); use_list=False: always the hash grid (``nbr`` unused)."""
+
+    @wp.func
+    def visit(inp: inputs, s: state, i: int, j: int, n: int):
+        rij = inp.x[j] - s.x
+        r2 = wp.dot(rij, rij)
+        if not (r2 < s.radius * s.radius) or j == i or j >= n:
+            return s
+        return pair(inp, s, i, j, rij, r2)
+
+    def kernel(grid: wp.uint64, nbr: NeighborList, inp: inputs, out: outputs):
+        i = wp.tid()
+        n = inp.count[0]
+        if i >= n:
+            if wp.static(inactive is not None):
+                inactive(inp, out, i)
+            return
+        s = begin(inp, out, i)
+        if s.skip != 0:
+            return
+        if wp.static(use_list):
+            if listed(nbr, i):
+                for k in range(nbr.count[i]):
+                    s = visit(inp, s, i, nbr.index[k, i], n)
+                finish(inp, out, s, i)
+                return
+        for j in wp.hash_grid_query(grid, s.x, s.radius):
+            s = visit(inp, s, i, j, n)
+        finish(inp, out, s, i)
+
+    kernel.__name__ = kernel.__qualname__ = name
+    return wp.kernel(kernel, module="unique")

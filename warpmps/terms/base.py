@@ -1,0 +1,55 @@
+"""What a term of the step is: :class:`Term`, and the helpers its module uses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Term:
+    """One stage of the step, declared by the module that owns its kernel.
+
+    name: the stage's name in ``sim.stages``. needed(solver) -> bool: whether the scene's step has
+    it. make(solver) -> run: called once when the step is assembled (after the buffers exist),
+    returns the callable that launches the stage (no allocation, no host sync). reads / writes:
+    the buffer names (:mod:`warpmps.buffers`) it reads and writes, a tuple or a callable
+    (solver) -> tuple. modules: the Warp modules of its kernels (loaded before the first step), or a
+    callable (solver) -> tuple.
+    buffers: Buffer specs of buffers only this term's module declares. options: a frozen
+    dataclass of the term's own settings, filled from ``SolverConfig.term_options[name]``.
+    """
+
+    name: str
+    needed: object
+    make: object
+    reads: object = ()
+    writes: object = ()
+    modules: tuple = ()
+    buffers: tuple = ()
+    options: object = None
+
+    def reads_of(self, solver):
+        return tuple(self.reads(solver) if callable(self.reads) else self.reads)
+
+    def writes_of(self, solver):
+        return tuple(self.writes(solver) if callable(self.writes) else self.writes)
+
+    def modules_of(self, solver):
+        return tuple(self.modules(solver) if callable(self.modules) else self.modules)
+
+
+def always(solver):
+    return True
+
+
+def struct(cls, **values):
+    """An instance of the Warp struct cls with the given fields."""
+    s = cls()
+    for k, v in values.items():
+        setattr(s, k, v)
+    return s
+
+
+def with_list(solver, *names):
+    """names, plus the neighbour list when the step has one (the pair passes read it)."""
+    return names + (("neighbors",) if solver.neighbors.use else ())

@@ -1,0 +1,75 @@
+"""Solid contact between bodies and walls (kernels/contact.py): contact pairs per body, then the
+contact acceleration of body particles on x(t+dt)."""
+
+from __future__ import annotations
+
+import math
+
+import warp as wp
+
+from ..kernels import contact
+from ..launch import launch
+from .base import Term, struct
+
+
+def contact_params(model, cfg):
+    """The ContactParams struct of the contact and friction stages."""
+    cp = contact.ContactParams()
+    cp.pressure_scale = cfg.contact_stiffness * cfg.rho0 * model.sound_speed**2
+    cp.area_factor = cfg.friction_gamma * math.pi
+    cp.damping_ratio = cfg.contact_damping
+    cp.mu = cfg.friction_mu
+    cp.query_radius = 1.1 * model.d_max  # contact distances are at most d_max; 10 % slack for x_new vs the grid's x*
+    return cp
+
+
+def body_arrays(model, body_q, body_contacts):
+    """The BodyArrays struct the contact kernels take."""
+    return struct(contact.BodyArrays, particle_rest=model.particle_rest, body_q=body_q, body_mass=model.body_mass_array,
+                  body_inv_inertia=model.body_inv_inertia, body_contacts=body_contacts)
+
+
+def contact_inputs(model, count, contact_params, bodies, x, v=None, dt=None):
+    """The Inputs struct of the contact-count, contact and friction kernels (v, read by contact and
+    friction, defaults to x; dt, read by friction, to a zero step: both allocate, outside a step)."""
+    if dt is None:
+        dt = wp.zeros(2, dtype=float, device=model.device)
+    return struct(contact.Inputs, count=count, params=contact_params, dt=dt, props=model.particles, bodies=bodies, x=x, v=v if v is not None else x)
+
+
+def launch_contact_count(model, grid, count, contact_params, x, body_contacts, bodies=None, dt=None):
+    """N_b of each body into body_contacts (zeroed first). bodies (BodyArrays, not read) and dt
+    (not read) are allocated when not given."""
+    body_contacts.zero_()
+    if bodies is None:
+        bodies = body_arrays(model, wp.zeros(1, dtype=wp.transform, device=model.device), body_contacts)
+    inp = contact_inputs(model, count, contact_params, bodies, x, dt=dt)
+    launch(contact.contact_count, model.capacity, [grid.id, model.nbr(None), inp], [struct(contact.CountOutputs, body_contacts=body_contacts)],
+           model.device)
+
+
+def launch_contact(model, grid, count, contact_params, bodies, x, v, a_out, dt=None):
+    launch(contact.contact, model.capacity, [grid.id, model.nbr(None), contact_inputs(model, count, contact_params, bodies, x, v, dt)],
+           [struct(contact.Outputs, a=a_out)], model.device)
+
+
+def _count(solver):
+    m, s, b = solver.model, solver.state, solver.buffers
+    return lambda: launch_contact_count(m, solver.grid, s.particle_count, solver.contact_params, b.particle_x_new, b.body_contacts,
+                                        solver.body_arrays, s.dt)
+
+
+def _contact(solver):
+    m, s, b = solver.model, solver.state, solver.buffers
+    return lambda: launch_contact(m, solver.grid, s.particle_count, solver.contact_params, solver.body_arrays, b.particle_x_new,
+                                  b.particle_v_new, b.particle_a_contact, s.dt)
+
+
+def has_bodies(solver):
+    return bool(solver.model.body_count)
+
+
+COUNT = Term("contact_count", has_bodies, _count, reads=("grid:particle_x_star", "particle_x_new"), writes=("body_contacts",), modules=(contact,))
+"""(The grid is x*'s: the contact query radius has 10 % slack for the move from x* to x(t+dt).)"""
+TERM = Term("contact", has_bodies, _contact, reads=("grid:particle_x_star", "particle_x_new", "particle_v_new", "body_q", "body_contacts"),
+            writes=("particle_a_contact",), modules=(contact,))

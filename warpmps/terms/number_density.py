@@ -1,0 +1,21 @@
+"""Number density n* on x* (kernels/number_density.py, eq. 8)."""
+
+from __future__ import annotations
+
+from ..kernels import number_density
+from ..launch import launch
+from .base import Term, always, struct, with_list
+
+
+def launch_number_density(model, grid, count, x, n_out, nbr=None):
+    inp = struct(number_density.Inputs, count=count, params=model.params, props=model.particles, x=x)
+    launch(number_density.number_density, model.capacity, [grid.id, model.nbr(nbr), inp], [struct(number_density.Outputs, n=n_out)], model.device)
+
+
+def _make(solver):
+    m, s, b = solver.model, solver.state, solver.buffers
+    return lambda: launch_number_density(m, solver.grid, s.particle_count, b.particle_x_star, b.particle_n_new, solver.neighbors)
+
+
+TERM = Term("number_density", always, _make, reads=lambda s: with_list(s, "grid:particle_x_star", "particle_x_star"),
+            writes=("particle_n_new",), modules=(number_density,))

@@ -1,0 +1,34 @@
+"""Pressure acceleration a^p = -grad p / rho on x* (kernels/pressure_gradient.py, eq. 2)."""
+
+from __future__ import annotations
+
+from ..kernels import pressure_gradient
+from ..launch import launch
+from .base import Term, always, struct, with_list
+
+MODES = {"standard": 0, "symmetric": 1, "conservative": 2}
+
+
+def launch_pressure_gradient(model, grid, count, mode, alpha_rho_c_d, x, v, p, p_min, a_out, nbr=None):
+    """p_min (p_hat) is read in the standard mode (0) only; pass any float array otherwise."""
+    inp = struct(pressure_gradient.Inputs, count=count, params=model.params, mode=int(mode), alpha_rho_c_d=float(alpha_rho_c_d), d0=model.d0,
+                 props=model.particles, x=x, v=v, p=p, p_hat=p_min)
+    launch(pressure_gradient.pressure_gradient, model.capacity, [grid.id, model.nbr(nbr), inp], [struct(pressure_gradient.Outputs, a=a_out)],
+           model.device)
+
+
+def _make(solver):
+    m, s, b, cfg = solver.model, solver.state, solver.buffers, solver.config
+    mode = MODES[cfg.pressure_gradient]
+    arcd = cfg.artificial_viscosity * cfg.rho0 * m.sound_speed * m.d0
+    p_hat = b.particle_p_hat if mode == 0 else b.particle_p_new  # read in the standard mode only
+    return lambda: launch_pressure_gradient(m, solver.grid, s.particle_count, mode, arcd, b.particle_x_star, b.particle_v_star,
+                                            b.particle_p_new, p_hat, b.particle_a_pressure, solver.neighbors)
+
+
+def _reads(solver):
+    hat = ("particle_p_hat",) if solver.config.pressure_gradient == "standard" else ()
+    return with_list(solver, "grid:particle_x_star", "particle_x_star", "particle_v_star", "particle_p_new") + hat
+
+
+TERM = Term("pressure_gradient", always, _make, reads=_reads, writes=("particle_a_pressure",), modules=(pressure_gradient,))
