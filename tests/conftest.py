@@ -1,16 +1,12 @@
 """Shared pytest setup: Warp initialised once, and a ``device`` fixture over CPU and CUDA (when present)."""
 
-import pathlib
-import sys
-
 import pytest
 
 from warpmps import runtime
 
 wp = runtime.init()  # Warp started once, quietly (WARPMPS_VERBOSE=1 shows its output)
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from helpers import CPU_KERNELS, NO_CPU_REASON  # noqa: E402
+from support import CPU_KERNELS, NO_CPU_REASON  # noqa: E402  (after runtime.init: Warp starts quietly)
 
 _DEVICES = [pytest.param("cpu", id="cpu", marks=pytest.mark.skipif(not CPU_KERNELS, reason=NO_CPU_REASON))]
 if wp.is_cuda_available():

@@ -13,7 +13,7 @@ from warpmps import make_case
 from warpmps.config import ConfigError, RunConfig, SolverConfig, check_range, check_types
 from warpmps.simulation import resolve_device
 
-from helpers import CPU_KERNELS, NO_CPU_REASON
+from support import CPU_KERNELS, NO_CPU_REASON
 
 
 # ---------------------------------------------------------------------------------- bool fields

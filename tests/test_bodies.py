@@ -5,8 +5,6 @@ Archimedes (floating_log) is in test_physics.py."""
 from __future__ import annotations
 
 import math
-import pathlib
-import sys
 
 import h5py
 import numpy as np
@@ -15,12 +13,12 @@ import warp as wp
 
 import warpmps
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from helpers import CPU_KERNELS, NO_CPU_REASON  # noqa: E402
 from warpmps.bodies import LogParams, box_shape, line_shape, log_shape, quat_from_axis_angle, quat_to_matrix
 from warpmps.builder import SceneBuilder
 from warpmps.config import SolverConfig
 from warpmps.solver import Solver
+
+from support import CPU_KERNELS, NO_CPU_REASON
 
 D0 = 0.1
 
@@ -35,7 +33,7 @@ def free_solver(device, bodies, gravity=(0.0, 0.0, 0.0), sound_speed=30.0, extra
     config = SolverConfig(gravity=gravity, nu=0.0, sound_speed=sound_speed, reorder_interval=0, **cfg)
     model, state = b.finalize(config, sound_speed, device, domain_margin=margin)
     solver = Solver(model, state)
-    solver.time_end.fill_(math.inf)
+    solver.buffers.time_end.fill_(math.inf)
     return model, state, solver
 
 
@@ -333,7 +331,7 @@ def test_cpu_cuda_agreement_bodies():
         sim = warpmps.Simulation("friction_slide", device=dev, angle=30.0, duration=0.2)
         sim.run()
         model, state, solver = free_solver(dev, [(log_shape(LogParams()), (0, 0, 0), (0, 0, 0, 1), (3, 1, 4), (1, 2, 5))], gravity=(0, 0, -9.81))
-        solver.time_end.fill_(0.25)
+        solver.buffers.time_end.fill_(0.25)
         solver.advance_to(0.25)
         res[dev] = (sim.bodies_array("position")[-1], state.body_q.numpy()[0, :3].astype(np.float64))
     assert np.max(np.abs(res["cpu"][0] - res["cuda:0"][0])) <= 1e-3

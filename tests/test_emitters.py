@@ -2,7 +2,7 @@
 (warpmps/kernels/inflow.py), the outflow (outflow.py), the log feeder (feeder.py), the compaction of
 removed slots by Solver.reorder, the channel gauges (channel_gauges.py) and the deck force
 (deck_force.py), every kernel launched through warpmps.ops (or the emitter's Stage, or the Solver),
-against the brute-force float64 NumPy references of tests/reference_emitters.py (written from the
+against the brute-force float64 NumPy references of tests/support/reference_emitters.py (written from the
 kernels' docstrings).
 
 What is checked: inflow (buffer moved by U dt, particles past x_r turned into water and replaced one
@@ -24,7 +24,7 @@ counted, pairs did interact).
 
 Exactness. Bookkeeping (kinds, bodies, ids, counts, counters, guard keys, marks) and values a kernel
 only copies (velocities, diameters, densities, pressures, rest offsets, poses) are compared exactly.
-Float results use the convention of tests/test_kernels.py: point-wise float32 formulas (x + U dt,
+Float results use the convention of tests/support/clouds.py: point-wise float32 formulas (x + U dt,
 c + R s, z + d/2, the parked position: fewer than ~20 float32 operations) are checked with
 |kernel - reference| <= RTOL_POINT * scale, RTOL_POINT = 1e-5 (~100 ulp), scale the size of the
 terms (|x| + |U dt|, |c| + |s|, ...); float32 sums over particles (column fill, section discharge,
@@ -37,8 +37,6 @@ the float32 error of a coordinate here is ~1e-7 m), so float32 and float64 decid
 
 from __future__ import annotations
 
-import pathlib
-import sys
 from types import SimpleNamespace
 
 import numpy as np
@@ -54,9 +52,8 @@ from warpmps.model import KIND_BY_CODE, KIND_NAMES
 from warpmps.solver import Solver, contact_params
 from warpmps.state import COUNTERS
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from helpers import clear_of, f32, make_grid  # noqa: E402
-import reference_emitters as ref  # noqa: E402
+from support import clear_of, f32, make_grid
+from support import reference_emitters as ref
 
 D0 = 0.1
 C = 20.0
@@ -605,7 +602,7 @@ def test_reorder_compaction(device):
     q[0, :3] = (1.2, 0.3, -0.2)  # body 0's centre of mass past the outflow: all its particles go
     set_array(state.body_q, q)
     state.counters.assign(counters_with(added=11, removed=7, next_id=cap))
-    launch_outflow(model, state, solver.guard_key)
+    launch_outflow(model, state, solver.buffers.guard_key)
     before = snap(model, state)
     pending = int(before["counters"][COUNTERS["pending_removed"]])
     removed_slots = np.nonzero(before["kind"][:n] == K["removed"])[0]

@@ -83,7 +83,7 @@ def test_compile_notice_says_what_and_how_long(monkeypatch, capsys):
         return real(*a, **k)
 
     sim = warpmps.Simulation("dam_break_small", device="cpu")
-    modules = [m for st in sim.solver._stages for m in st.modules]
+    modules = [m for st in sim.solver.stage_list for m in st.modules]
     monkeypatch.setattr(runtime, "_loaded", set())
     monkeypatch.setattr(runtime, "_notices", True)
     monkeypatch.setattr(wp, "force_load", slow)

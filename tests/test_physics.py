@@ -1,16 +1,12 @@
 """Physics against known answers, at the CI resolution (tolerances and their reasons inline)."""
 
-import pathlib
-import sys
-
 import numpy as np
 import pytest
 
 import warpmps
 from warpmps.validation import dam_break_front_error, hydrostatic_error
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from helpers import dam_break_ci  # noqa: E402
+from support import dam_break_ci
 
 
 def run_hydrostatic(device):

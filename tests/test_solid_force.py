@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import pathlib
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,10 +33,9 @@ from warpmps.builder import SceneBuilder
 from warpmps.config import SolverConfig
 from warpmps.diagnostics import Blockage, DeckForce, LogsNearDeck, SolidForce
 from warpmps.model import KIND_NAMES
-from warpmps.solver import contact_params
+from warpmps.terms import contact_params
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from helpers import clear_of, f32, make_grid  # noqa: E402
+from support import clear_of, f32, make_grid
 
 D0 = 0.1
 C = 20.0

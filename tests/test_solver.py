@@ -4,7 +4,6 @@ import math
 
 import h5py
 import pathlib
-import sys
 
 import numpy as np
 import pytest
@@ -12,9 +11,9 @@ import warp as wp
 
 import warpmps
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from helpers import CPU_KERNELS, NO_CPU_REASON, perturb_by_roundoff  # noqa: E402
 from warpmps.config import SOUND_COURANT_BOUND
+
+from support import CPU_KERNELS, NO_CPU_REASON, perturb_by_roundoff
 
 
 SMALL_HYDRO = dict(d0=0.025, length=0.15, width=0.1, depth=0.15, probe_depths=(0.05, 0.1))
@@ -222,7 +221,7 @@ def test_neighbor_list_changes_speed_not_results(device):
 
 def test_neighbor_list_falls_back_when_particles_move_past_the_skin(device):
     """In the solver, a step whose particles move further than half the skin from x(t) marks the
-    list invalid on x* (the passes then take the grid: tests/test_kernels.py checks the results)."""
+    list invalid on x* (the passes then take the grid: tests/test_neighbors.py checks the results)."""
     sim = warpmps.Simulation("dam_break", device=device, d0=0.02, neighbor_skin=1e-6)
     sim.step(3)
     assert int(sim.solver.neighbors.ok.numpy()[0]) == 0  # the falling column moved more than 5e-7 d0
@@ -258,11 +257,11 @@ _RECORDED = pathlib.Path(__file__).resolve().parent / "data" / "agreement_cuda.n
 @pytest.mark.skipif(not CPU_KERNELS, reason=NO_CPU_REASON)
 @pytest.mark.parametrize("name", ["dam_break", "log_drop", "bridge_small"])
 def test_cpu_matches_recorded_cuda_run(name):
-    """A CPU run against the same run recorded on CUDA (tests/agreement_cases.py), where the GPU
+    """A CPU run against the same run recorded on CUDA (tests/support/agreement_cases.py), where the GPU
     machine's Warp has no CPU device. Float tolerance: same kernels, different compilers (FMA
     contraction) and atomic summation order; over ~100 steps positions agree to a small fraction
     of d0 (1e-3 d0), and the recorded run must have been replayed from CUDA graphs."""
-    import agreement_cases
+    from support import agreement_cases
 
     rec = np.load(_RECORDED)
     cpu = agreement_cases.run(name, "cpu")

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import csv
 import math
-import pathlib
-import sys
 
 import numpy as np
 import pytest
@@ -23,12 +21,11 @@ from warpmps import study
 from warpmps.cli import main as cli_main
 
 # one pytest-xdist worker for the module and tests/test_physics.py::test_dam_break_front, whose
-# a/d0 = 20 run (tests/helpers.py::dam_break_ci) the resolution study reuses
+# a/d0 = 20 run (tests/support/__init__.py::dam_break_ci) the resolution study reuses
 pytestmark = pytest.mark.xdist_group("dam_break_ci")
 from warpmps.config import ConfigError
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from helpers import dam_break_ci  # noqa: E402
+from support import dam_break_ci  # noqa: E402
 
 # hydrostatic, cheap form: a 0.2 x 0.2 x 0.2 m tank, velocity damping for the whole run (tau = 20 ms,
 # so the start lattice stays ordered and the water is at rest within 0.4 s), probes averaged over

@@ -34,12 +34,12 @@ class Buffer:
     carried: bool = False
 
 
-def _p(name, dtype, meaning):
-    return Buffer(name, dtype, "particles", meaning)
+def _p(name, dtype, meaning, size="particles"):
+    return Buffer(name, dtype, size, meaning)
 
 
 def _b(name, dtype, meaning):
-    return Buffer(name, dtype, "bodies", meaning)
+    return _p(name, dtype, meaning, "bodies")
 
 
 CATALOGUE = {b.name: b for b in (

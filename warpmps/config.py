@@ -284,6 +284,9 @@ class SolverConfig:
             With ``"every_step"`` the list is built on every step's x(t); with ``"when_moved"`` it
             is kept until a particle has moved more than half the skin from where it was built.
             Scenes with emitters, which change slots after the commit, always rebuild.
+        term_options: settings of the step's optional terms, term name -> {option: value}. Each
+            such term declares its options in its own module (warpmps/terms/, e.g. ``shifting``);
+            they are checked when the solver is built. Empty: every optional term at its default.
     """
 
     eos: str = "linear"
@@ -322,9 +325,13 @@ class SolverConfig:
     neighbor_list_size: int = 64
     neighbor_skin: float = 0.1
     neighbor_rebuild: str = "when_moved"
+    term_options: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         check_fields(self)
+        if not isinstance(self.term_options, dict) or not all(isinstance(k, str) and isinstance(v, dict) for k, v in self.term_options.items()):
+            raise ConfigError(f"term_options = {self.term_options!r}: allowed a dict of term name -> dict of that term's options "
+                              "(e.g. {'shifting': {'coefficient': 0.01}})")
         check_choice("eos", self.eos, ("linear", "tait"))
         check_range("tait_gamma", self.tait_gamma, 1.0, 10.0)
         check_choice("pressure_gradient", self.pressure_gradient, ("symmetric", "standard", "conservative"))

@@ -173,26 +173,30 @@ class Simulation:
             raise ValueError(f"kind = {kind!r}: choose one of {', '.join(KIND_NAMES)}")
         return np.nonzero(self.model.particle_kind.numpy()[:n] == KIND_NAMES[kind])[0]
 
+    def _of_kind(self, arr, kind):
+        """The active particles' values of arr (numpy copy), of one kind or all."""
+        return arr.numpy()[self._select(kind)].copy()
+
     def positions(self, kind=None):
         """Particle positions (m), numpy [N, 3], of one kind or all active particles."""
-        return self.state.particle_x.numpy()[self._select(kind)].copy()
+        return self._of_kind(self.state.particle_x, kind)
 
     def velocities(self, kind=None):
         """Particle velocities (m/s), numpy [N, 3]."""
-        return self.state.particle_v.numpy()[self._select(kind)].copy()
+        return self._of_kind(self.state.particle_v, kind)
 
     def pressures(self, kind=None):
         """Particle pressures (Pa) of the last step."""
-        return self.state.particle_p.numpy()[self._select(kind)].copy()
+        return self._of_kind(self.state.particle_p, kind)
 
     def number_densities(self, kind=None):
-        return self.state.particle_n.numpy()[self._select(kind)].copy()
+        return self._of_kind(self.state.particle_n, kind)
 
     def ids(self, kind=None):
-        return self.model.particle_id.numpy()[self._select(kind)].copy()
+        return self._of_kind(self.model.particle_id, kind)
 
     def diameters(self, kind=None):
-        return self.model.particle_diameter.numpy()[self._select(kind)].copy()
+        return self._of_kind(self.model.particle_diameter, kind)
 
     # ------------------------------------------------------------------ running
     def step(self, n: int = 1):

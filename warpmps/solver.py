@@ -24,7 +24,7 @@ from .kernels.timestep import TimestepParams
 from . import ops
 from .state import COUNTERS
 from .terms import (body_pressure, clock, collision, contact, damping, friction, grid, guard, integration, neighbors, number_density, pressure,
-                    pressure_gradient, pressure_min, rigid, viscosity)
+                    pressure_gradient, pressure_min, rigid, shifting, viscosity)
 
 SCENE_STAGES = "<scene stages>"
 """Where the scene's own stages (probes, gauges) go: after the guard, before the commit."""
@@ -48,6 +48,7 @@ STEP = (
     pressure_min.TERM,           # p_hat                                           (only for the "standard" gradient)
     pressure_gradient.TERM,      # a^p = -grad p / rho (eq. 2)
     integration.CORRECTOR,       # u(t+dt) = u* + dt a^p,  x(t+dt) = x* + dt^2 a^p
+    shifting.TERM,               # particle shifting of x(t+dt)                   (only if term_options asks)
     damping.TERM,                # initial-state velocity relaxation               (only if the scene asks)
     contact.COUNT,               # contact pairs per body                          (only with rigid bodies)
     contact.TERM,                # solid contact between bodies and walls
@@ -171,6 +172,7 @@ class Solver:
     def _assemble(self, extra, post):
         """The step's stages: the needed terms of STEP, the scene's stages and emitters in their
         places; every declared buffer allocated once, and the read-after-write order checked."""
+        self.term_options = self._term_options()
         terms = []
         for t in STEP:
             if t is SCENE_STAGES or t is EMITTERS:
@@ -197,6 +199,19 @@ class Solver:
             checked.append((t.name, stages[-1].reads, stages[-1].writes))
         step_buffers.check_order(checked)
         return stages
+
+    def _term_options(self):
+        """{term name: its options dataclass} for every term of STEP that has options, from
+        SolverConfig.term_options (checked by the dataclass); unknown names are refused."""
+        from .config import ConfigError
+
+        known = {t.name: t for t in STEP if not isinstance(t, str) and t.options is not None}
+        given = self.config.term_options
+        unknown = sorted(set(given) - set(known))
+        if unknown:
+            raise ConfigError(f"term_options names {', '.join(map(repr, unknown))}: allowed the optional terms "
+                              f"{', '.join(map(repr, sorted(known))) or '(none)'}")
+        return {name: t.options(**given.get(name, {})) for name, t in known.items()}
 
     def array(self, name):
         """The array called name: a step buffer or a State array (particle_x, body_q, dt, ...)."""

@@ -141,6 +141,26 @@ def _rejected(err):
     return f"rejected: {type(err).__name__}: {err}"
 
 
+def _run_sampled(res, sim, gravity, during=None):
+    """Run ``sim`` to its end or a guard trip, sampled (:class:`_Recorder`) at the start, at every
+    output and, after a trip, at the last good state; ``during(sim)`` after each sample but that
+    last. Sets ``res.outcome`` and ``res.wall_s``; returns the recorder, for its ``fill``."""
+    rec = _Recorder(sim.model, gravity)
+
+    def on_output(s):
+        rec.sample(s.state, s.time)
+        if during is not None:
+            during(s)
+
+    on_output(sim)
+    trip = sim.run(raise_on_trip=False, on_output=on_output)
+    if trip is not None:
+        rec.sample(sim.state, sim.time)  # the last good state
+    res.outcome = _stopped(trip) if trip is not None else "stable"
+    res.wall_s = sim.wall_time
+    return rec
+
+
 def _run_case(res, case_name, device, duration, interval, **overrides):
     """A built-in case through the Simulation API, sampled every ``interval`` (s)."""
     from . import scenes
@@ -152,16 +172,10 @@ def _run_case(res, case_name, device, duration, interval, **overrides):
         res.outcome = _rejected(e)
         return None
     sim = Simulation(case, device=device)
-    rec = _Recorder(sim.model, case.solver.gravity)
-    rec.sample(sim.state, sim.time)
-    trip = sim.run(raise_on_trip=False, on_output=lambda s: rec.sample(s.state, s.time))
-    if trip is not None:
-        rec.sample(sim.state, sim.time)  # the last good state
-    res.outcome = _stopped(trip) if trip is not None else "stable"
+    rec = _run_sampled(res, sim, case.solver.gravity)
     extra = [np.asarray(v, np.float64) for v in sim.series.values()]
     extra += [np.asarray(v, np.float64) for v in sim.bodies.values() if len(v)]
     rec.fill(res, sim.state, extra)
-    res.wall_s = sim.wall_time
     return sim
 
 
@@ -191,20 +205,7 @@ def _run_scene(res, name, d0, fill, cfg, device, duration, interval, during=None
 
     Fixture.name, Fixture.Params = name, Params
     sim = Simulation(Fixture(), device=device)
-    rec = _Recorder(sim.model, cfg.gravity)
-
-    def on_output(s):
-        rec.sample(s.state, s.time)
-        if during is not None:
-            during(s)
-
-    on_output(sim)
-    trip = sim.run(raise_on_trip=False, on_output=on_output)
-    if trip is not None:
-        rec.sample(sim.state, sim.time)  # the last good state
-    res.wall_s = sim.wall_time
-    res.outcome = _stopped(trip) if trip is not None else "stable"
-    rec.fill(res, sim.state)
+    _run_sampled(res, sim, cfg.gravity, during).fill(res, sim.state)
     return sim
 
 
@@ -360,14 +361,13 @@ def _leaves_domain(res, device, quick):
 def _collinear(res, device, quick):
     """A body of 5 collinear particles (singular inertia), spinning, dropped onto a wall floor."""
     from .bodies import line_shape, quat_from_axis_angle
+    from .scenes._common import add_flat_wall
 
     d = 0.1
 
     def fill(b):
         xs = (np.arange(-6, 6) + 0.5) * d
-        X, Y = np.meshgrid(xs, xs, indexing="ij")
-        for layer, kind in ((0, "wall"), (1, "dummy"), (2, "dummy")):
-            b.add_particles(np.stack([X.ravel(), Y.ravel(), np.full(X.size, -0.5 * d - layer * d)], 1), kind)
+        add_flat_wall(b, xs, xs, d)
         b.add_body(line_shape(5, d, 700.0), (0.0, 0.0, 0.5), quat_from_axis_angle((0, 1, 0), 0.3), angular_velocity=(4.0, 2.0, 1.0),
                    name="line")
 

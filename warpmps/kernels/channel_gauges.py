@@ -17,7 +17,8 @@ with a marked particle is "in range".
 
 import warp as wp
 
-from .common import FLUID, RIGID, SMALL_RIGID
+from .common import FLUID, RIGID, is_moving
+from .gauges import is_live
 
 
 @wp.func
@@ -43,7 +44,7 @@ def column_top(
     col_top: wp.array(dtype=float),
 ):
     i = wp.tid()
-    if i >= count[0] or particle_kind[i] != FLUID:
+    if not is_live(i, count, particle_kind, FLUID):
         return
     x = particle_x[i]
     c = column_of(x, x0, y0, d, nx, ny)
@@ -67,10 +68,7 @@ def column_fill(
     col_sum: wp.array(dtype=float),
 ):
     i = wp.tid()
-    if i >= count[0]:
-        return
-    k = particle_kind[i]
-    if k != FLUID and k != RIGID and k != SMALL_RIGID:
+    if i >= count[0] or not is_moving(particle_kind[i]):  # water and log particles
         return
     x = particle_x[i]
     c = column_of(x, x0, y0, d, nx, ny)
@@ -92,7 +90,7 @@ def section_flux(
     flux: wp.array(dtype=float),
 ):
     i = wp.tid()
-    if i >= count[0] or particle_kind[i] != FLUID:
+    if not is_live(i, count, particle_kind, FLUID):
         return
     x = particle_x[i]
     if wp.abs(x[0] - x_s) < 0.5 * length and x[1] >= y0 and x[1] < y1:
@@ -116,7 +114,7 @@ def projected_area(
     body_in_range: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
-    if i >= count[0] or particle_kind[i] != RIGID:
+    if not is_live(i, count, particle_kind, RIGID):
         return
     x = particle_x[i]
     if x[0] < x0 or x[0] >= x1:

@@ -15,6 +15,12 @@ import warp as wp
 from .common import FLUID
 
 
+@wp.func
+def is_live(i: int, count: wp.array(dtype=wp.int32), particle_kind: wp.array(dtype=wp.int32), kind: int):
+    """Whether slot i holds a particle (i < count[0]) of the given kind."""
+    return i < count[0] and particle_kind[i] == kind
+
+
 @wp.kernel
 def gauge_volume(
     count: wp.array(dtype=wp.int32),
@@ -30,7 +36,7 @@ def gauge_volume(
     gauge_sum: wp.array(dtype=float),
 ):
     i = wp.tid()
-    if i >= count[0] or particle_kind[i] != FLUID:
+    if not is_live(i, count, particle_kind, FLUID):
         return
     x = particle_x[i]
     for k in range(gauge_base.shape[0]):
@@ -53,7 +59,7 @@ def front_position(
     front: wp.array(dtype=float),
 ):
     i = wp.tid()
-    if i >= count[0] or particle_kind[i] != FLUID:
+    if not is_live(i, count, particle_kind, FLUID):
         return
     rel = particle_x[i] - origin
     if wp.dot(rel, up) <= band:
@@ -72,7 +78,7 @@ def kinetic_energy(
 ):
     """energy[0] += 1/2 rho_i V_i |v_i|^2 over fluid particles; speed_max[0] = max |v_i| (fluid)."""
     i = wp.tid()
-    if i >= count[0] or particle_kind[i] != FLUID:
+    if not is_live(i, count, particle_kind, FLUID):
         return
     v = particle_v[i]
     wp.atomic_add(energy, 0, 0.5 * particle_density[i] * particle_volume[i] * wp.dot(v, v))

@@ -72,45 +72,55 @@ def world_inverse_inertia(q: wp.quat, inv_inertia_body: wp.mat33):
     return r * inv_inertia_body * wp.transpose(r)
 
 
+@wp.struct
+class BodyState:
+    """Pose and motion of every body (arrays [max(K, 1)]): centre of mass and orientation q (m,
+    unit quaternion), velocity v (m/s), angular velocity w (rad/s), angular momentum L (kg m^2/s)."""
+
+    q: wp.array(dtype=wp.transform)
+    v: wp.array(dtype=wp.vec3)
+    w: wp.array(dtype=wp.vec3)
+    L: wp.array(dtype=wp.vec3)
+
+
+@wp.func
+def copy_body(src: BodyState, dst: BodyState, k: int):
+    dst.q[k] = src.q[k]
+    dst.v[k] = src.v[k]
+    dst.w[k] = src.w[k]
+    dst.L[k] = src.L[k]
+
+
 @wp.kernel
 def rigid_update(
     dt: wp.array(dtype=float),
     body_inv_inertia: wp.array(dtype=wp.mat33),
-    body_q: wp.array(dtype=wp.transform),
-    body_v: wp.array(dtype=wp.vec3),
-    body_w: wp.array(dtype=wp.vec3),
-    body_L: wp.array(dtype=wp.vec3),
+    body: BodyState,
     body_mass: wp.array(dtype=float),
     body_momentum: wp.array(dtype=wp.vec3),
     body_angular_momentum: wp.array(dtype=wp.vec3),
-    body_q_new: wp.array(dtype=wp.transform),
-    body_v_new: wp.array(dtype=wp.vec3),
-    body_w_new: wp.array(dtype=wp.vec3),
-    body_L_new: wp.array(dtype=wp.vec3),
+    body_new: BodyState,
 ):
     k = wp.tid()
-    tf = body_q[k]
+    tf = body.q[k]
     mass = body_mass[k]
     h = dt[0]
     if mass <= 0.0 or h <= 0.0:  # a body with no active particle (not yet released) stays as it is
-        body_q_new[k] = tf
-        body_v_new[k] = body_v[k]
-        body_w_new[k] = body_w[k]
-        body_L_new[k] = body_L[k]
+        copy_body(body, body_new, k)
         return
-    u = body_v[k] + body_momentum[k] / mass
-    x = wp.transform_get_translation(tf) + (0.5 * h) * (body_v[k] + u)
+    u = body.v[k] + body_momentum[k] / mass
+    x = wp.transform_get_translation(tf) + (0.5 * h) * (body.v[k] + u)
     q = wp.transform_get_rotation(tf)
-    ang = body_L[k] + body_angular_momentum[k]
+    ang = body.L[k] + body_angular_momentum[k]
     inv_i = body_inv_inertia[k]
     omega = world_inverse_inertia(q, inv_i) * ang
     w_len = wp.length(omega)
     if w_len > 0.0:
         q = wp.normalize(wp.quat_from_axis_angle(omega / w_len, h * w_len) * q)
-    body_q_new[k] = wp.transform(x, q)
-    body_v_new[k] = u
-    body_w_new[k] = world_inverse_inertia(q, inv_i) * ang
-    body_L_new[k] = ang
+    body_new.q[k] = wp.transform(x, q)
+    body_new.v[k] = u
+    body_new.w[k] = world_inverse_inertia(q, inv_i) * ang
+    body_new.L[k] = ang
 
 
 @wp.kernel
@@ -137,22 +147,9 @@ def rigid_scatter(
 
 
 @wp.kernel
-def body_commit(
-    guard_key: wp.array(dtype=wp.int32),
-    body_q_new: wp.array(dtype=wp.transform),
-    body_v_new: wp.array(dtype=wp.vec3),
-    body_w_new: wp.array(dtype=wp.vec3),
-    body_L_new: wp.array(dtype=wp.vec3),
-    body_q: wp.array(dtype=wp.transform),
-    body_v: wp.array(dtype=wp.vec3),
-    body_w: wp.array(dtype=wp.vec3),
-    body_L: wp.array(dtype=wp.vec3),
-):
+def body_commit(guard_key: wp.array(dtype=wp.int32), body_new: BodyState, body: BodyState):
     """Body poses and velocities at t+dt replace those at t, unless the guard tripped."""
     k = wp.tid()
     if guard_key[0] != NO_TRIP:
         return
-    body_q[k] = body_q_new[k]
-    body_v[k] = body_v_new[k]
-    body_w[k] = body_w_new[k]
-    body_L[k] = body_L_new[k]
+    copy_body(body_new, body, k)

@@ -9,11 +9,10 @@ wall behind the column) among water particles within a of the floor. Reference:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from ..config import check_range
-from ..scene import Scene
+from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "quasi-2D dam break (column a x 2a, tank 4a); surge front vs Martin & Moyce"
 DESCRIPTION_SMALL = "the default: dam_break at a/d0 = 10 (d0 = 1 cm, 800 water particles, ~25 s on one CPU core)"
@@ -63,8 +62,7 @@ RUN_DEFAULTS = {"duration": 0.24, "output_interval": 0.0025}
 
 def reference_speed(p: Params, solver) -> float:
     """sqrt(2 g H) with H = 2a, the free-fall speed from the column top."""
-    g = math.sqrt(sum(v * v for v in solver.gravity))
-    return math.sqrt(2.0 * g * 2.0 * p.column_width) if g > 0 else 1.0
+    return free_fall_speed(solver, 2.0 * p.column_width)
 
 
 def build(b, p: Params, solver):
@@ -80,15 +78,8 @@ def build(b, p: Params, solver):
     b.attrs.update({"column_width": a, "tank_length": 4 * a, "tank_width": wy})
 
 
-class DamBreak(Scene):
+class DamBreak(ModuleScene, module=__name__):
     name = "dam_break"
-    description = DESCRIPTION
-    Params = Params
-    solver_defaults = SOLVER_DEFAULTS
-    run_defaults = RUN_DEFAULTS
-
-    reference_speed = staticmethod(reference_speed)  # (params, solver) -> m/s
-    build = staticmethod(build)  # (builder, params, solver)
 
 
 class DamBreak3D(DamBreak):

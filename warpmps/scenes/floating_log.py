@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import LogParams, log_params_of, log_shape
-from ..scene import Scene
 from ..config import check_range
+from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "one log (specific gravity 0.7) released in still water; submerged fraction vs Archimedes"
 
@@ -61,8 +61,7 @@ RUN_DEFAULTS = {"duration": 2.5, "output_interval": 0.02}
 
 
 def reference_speed(p: Params, solver) -> float:
-    g = math.sqrt(sum(v * v for v in solver.gravity))
-    return math.sqrt(2.0 * g * p.depth) if g > 0 else 1.0
+    return free_fall_speed(solver, p.depth)
 
 
 def build(b, p: Params, solver):
@@ -88,15 +87,8 @@ def build(b, p: Params, solver):
                     "log_volume": shape.volume})
 
 
-class FloatingLog(Scene):
+class FloatingLog(ModuleScene, module=__name__):
     name = "floating_log"
-    description = DESCRIPTION
-    Params = Params
-    solver_defaults = SOLVER_DEFAULTS
-    run_defaults = RUN_DEFAULTS
-
-    reference_speed = staticmethod(reference_speed)  # (params, solver) -> m/s
-    build = staticmethod(build)  # (builder, params, solver)
 
 
 FLOATING_LOG = FloatingLog()

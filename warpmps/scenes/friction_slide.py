@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import box_shape, quat_from_axis_angle
-from ..scene import Scene
 from ..config import check_range
+from ._common import ModuleScene, add_flat_wall, gravity_magnitude, tilted_gravity
 
 DESCRIPTION = "a box on a wall inclined at an angle; sliding acceleration vs g (sin - mu cos)"
 
@@ -71,8 +71,7 @@ RUN_DEFAULTS = {"duration": 1.0, "output_interval": 0.02}
 
 
 def gravity_for(angle_deg, g=9.81):
-    a = math.radians(angle_deg)
-    return (g * math.sin(a), 0.0, -g * math.cos(a))
+    return tilted_gravity(math.radians(angle_deg), g)
 
 
 def solver_defaults_for(p: Params) -> dict:
@@ -82,12 +81,12 @@ def solver_defaults_for(p: Params) -> dict:
 
 def reference_speed(p: Params, solver) -> float:
     """The speed reached after sliding the wall's length without friction."""
-    g = math.sqrt(sum(v * v for v in solver.gravity))
+    g = gravity_magnitude(solver)
     return max(math.sqrt(2.0 * g * math.sin(math.radians(p.angle)) * p.length), 1.0)
 
 
 def build(b, p: Params, solver):
-    g = math.sqrt(sum(v * v for v in solver.gravity))
+    g = gravity_magnitude(solver)
     if abs(solver.gravity[1]) > 1e-9 * g or abs(solver.gravity[0] - gravity_for(p.angle, g)[0]) > 1e-6 * g:
         raise ValueError(f"friction_slide sets gravity from angle = {p.angle} degrees; the solver's gravity is {solver.gravity} "
                          f"(make the case with make_case('friction_slide', ...) so that gravity follows the angle)")
@@ -95,9 +94,7 @@ def build(b, p: Params, solver):
     nx, ny = round(p.length / d), round(p.width / d)
     xs = (np.arange(nx) + 0.5) * d - 0.25 * p.length
     ys = (np.arange(ny) + 0.5) * d - 0.5 * p.width
-    X, Y = np.meshgrid(xs, ys, indexing="ij")
-    for layer, kind in ((0, "wall"), (1, "dummy"), (2, "dummy")):
-        b.add_particles(np.stack([X.ravel(), Y.ravel(), np.full(X.size, -0.5 * d - layer * d)], 1), kind)
+    add_flat_wall(b, xs, ys, d)
     shape = box_shape(p.box, d, p.specific_gravity * solver.rho0)
     z0 = -shape.points[:, 2].min() + 0.5 * d  # bottom particles touch the wall particles (r = d)
     b.add_body(shape, (0.0, 0.0, z0), quat_from_axis_angle((0, 0, 1), math.radians(p.yaw)), name="box")
@@ -105,16 +102,8 @@ def build(b, p: Params, solver):
     b.attrs.update({"angle_deg": p.angle, "mu": solver.friction_mu})
 
 
-class FrictionSlide(Scene):
+class FrictionSlide(ModuleScene, module=__name__):
     name = "friction_slide"
-    description = DESCRIPTION
-    Params = Params
-    solver_defaults = SOLVER_DEFAULTS
-    run_defaults = RUN_DEFAULTS
-
-    solver_defaults_for = staticmethod(solver_defaults_for)  # params -> solver values
-    reference_speed = staticmethod(reference_speed)  # (params, solver) -> m/s
-    build = staticmethod(build)  # (builder, params, solver)
 
 
 FRICTION_SLIDE = FrictionSlide()

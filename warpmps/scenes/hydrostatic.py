@@ -14,11 +14,10 @@ particles carry p = 0, which puts the effective surface about d0/2 low, an O(d0)
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from ..config import check_range
-from ..scene import Scene
+from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "water at rest in a tank; probe pressure vs rho g h, free-surface height"
 
@@ -67,8 +66,7 @@ RUN_DEFAULTS = {"duration": 2.0, "output_interval": 0.02}
 
 def reference_speed(p: Params, solver) -> float:
     """Speed scale for the default sound speed: sqrt(2 g H)."""
-    g = math.sqrt(sum(v * v for v in solver.gravity))
-    return math.sqrt(2.0 * g * p.depth) if g > 0 else 1.0
+    return free_fall_speed(solver, p.depth)
 
 
 def build(b, p: Params, solver):
@@ -84,15 +82,8 @@ def build(b, p: Params, solver):
     b.attrs.update({"still_water_depth": h, "tank_length": lx, "tank_width": ly, "settle_time": p.settle_time})
 
 
-class Hydrostatic(Scene):
+class Hydrostatic(ModuleScene, module=__name__):
     name = "hydrostatic"
-    description = DESCRIPTION
-    Params = Params
-    solver_defaults = SOLVER_DEFAULTS
-    run_defaults = RUN_DEFAULTS
-
-    reference_speed = staticmethod(reference_speed)  # (params, solver) -> m/s
-    build = staticmethod(build)  # (builder, params, solver)
 
 
 HYDROSTATIC = Hydrostatic()

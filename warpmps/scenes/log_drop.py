@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import LogParams, log_params_of, log_shape, quat_from_axis_angle, quat_mul, quat_to_matrix
-from ..scene import Scene
 from ..config import check_choice, check_range
+from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "logs dropped crosswise onto one another and onto a floor, in air or water; no pass-through"
 
@@ -66,9 +66,8 @@ RUN_DEFAULTS = {"duration": 2.0, "output_interval": 0.02}
 
 def reference_speed(p: Params, solver) -> float:
     """Free-fall speed from the top log's height."""
-    g = math.sqrt(sum(v * v for v in solver.gravity))
     top = p.logs * (p.trunk_diameter + p.gap) + p.trunk_length * math.sin(math.radians(abs(p.tilt)))
-    return math.sqrt(2.0 * g * top) if g > 0 else 1.0
+    return free_fall_speed(solver, top)
 
 
 def build(b, p: Params, solver):
@@ -105,15 +104,8 @@ def build(b, p: Params, solver):
     b.attrs.update({"tank_side": side, "medium": p.medium})
 
 
-class LogDrop(Scene):
+class LogDrop(ModuleScene, module=__name__):
     name = "log_drop"
-    description = DESCRIPTION
-    Params = Params
-    solver_defaults = SOLVER_DEFAULTS
-    run_defaults = RUN_DEFAULTS
-
-    reference_speed = staticmethod(reference_speed)  # (params, solver) -> m/s
-    build = staticmethod(build)  # (builder, params, solver)
 
 
 LOG_DROP = LogDrop()

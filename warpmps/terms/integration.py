@@ -25,8 +25,10 @@ def launch_advance_clock(model, guard_key, dt, time_end, x_new, v_new, time, ste
 
 
 def launch_body_commit(model, guard_key, body_q_new, body_v_new, body_w_new, body_L_new, body_q, body_v, body_w, body_L):
-    launch(rigid.body_commit, model.body_count, [guard_key, body_q_new, body_v_new, body_w_new, body_L_new], [body_q, body_v, body_w, body_L],
-           model.device)
+    from .rigid import body_state
+
+    launch(rigid.body_commit, model.body_count, [guard_key, body_state(body_q_new, body_v_new, body_w_new, body_L_new)],
+           [body_state(body_q, body_v, body_w, body_L)], model.device)
 
 
 def _predicted(solver):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from ..kernels import rigid
 from ..launch import launch
-from .base import Term
+from .base import Term, struct
 from .contact import has_bodies
 
 
@@ -20,8 +20,13 @@ def launch_rigid_sum(model, count, dt, body_q, body_v, body_w, v, a_contact, a_f
 
 def launch_rigid_update(model, dt, body_q, body_v, body_w, body_L, body_mass, body_momentum, body_angular_momentum,
                         body_q_new, body_v_new, body_w_new, body_L_new):
-    launch(rigid.rigid_update, model.body_count, [dt, model.body_inv_inertia, body_q, body_v, body_w, body_L, body_mass, body_momentum,
-                                                  body_angular_momentum], [body_q_new, body_v_new, body_w_new, body_L_new], model.device)
+    launch(rigid.rigid_update, model.body_count, [dt, model.body_inv_inertia, body_state(body_q, body_v, body_w, body_L), body_mass, body_momentum,
+                                                  body_angular_momentum], [body_state(body_q_new, body_v_new, body_w_new, body_L_new)], model.device)
+
+
+def body_state(q, v, w, L):
+    """The BodyState struct of the four body arrays."""
+    return struct(rigid.BodyState, q=q, v=v, w=w, L=L)
 
 
 def launch_rigid_scatter(model, count, body_q_new, body_v_new, body_w_new, x_new, v_new):

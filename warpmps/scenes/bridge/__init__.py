@@ -60,7 +60,7 @@ from dataclasses import dataclass
 
 from ...bodies import LogParams
 from ...config import check_range
-from ...scene import Scene
+from .._common import ModuleScene
 
 DESCRIPTION = "the paper's scene: logs in a steep stream (Fr 1.15) jam under a slab bridge (~250k particles, GPU)"
 DESCRIPTION_SMALL = "bridge scene Froude-scaled by 0.4, shortened, 10 logs (CPU-sized, a few minutes)"
@@ -228,24 +228,20 @@ SOLVER_DEFAULTS = {"gravity_ramp": 0.0}
 RUN_DEFAULTS = {"duration": 10.0, "output_interval": 0.05}
 RUN_DEFAULTS_SMALL = {"duration": 3.6, "output_interval": 0.05}
 
+__all__ = ["BRIDGE", "BRIDGE_SMALL", "DESCRIPTION", "DESCRIPTION_SMALL", "FATES", "RUN_DEFAULTS", "RUN_DEFAULTS_SMALL",
+           "SMALL_DEFAULTS", "SOLVER_DEFAULTS", "Bridge", "BridgeSmall", "Geometry", "Params", "_g_normal", "build", "classify",
+           "inflow_velocity", "log_fates", "reference_speed", "slope_angle", "solver_defaults_for"]
+"""This module's names and those it takes from its parts (the Scene's build, reference_speed and
+solver_defaults_for among them: :class:`ModuleScene` reads them from here)."""
 
-
-from .build import build  # noqa: E402
+from .build import build  # noqa: E402,F401
 from .fates import FATES, log_fates  # noqa: E402,F401
 from .geometry import Geometry, classify  # noqa: E402,F401
 from .physics import _g_normal, inflow_velocity, reference_speed, slope_angle, solver_defaults_for  # noqa: E402,F401
 
 
-class Bridge(Scene):
+class Bridge(ModuleScene, module=__name__):
     name = "bridge"
-    description = DESCRIPTION
-    Params = Params
-    solver_defaults = SOLVER_DEFAULTS
-    run_defaults = RUN_DEFAULTS
-
-    solver_defaults_for = staticmethod(solver_defaults_for)  # params -> solver values
-    reference_speed = staticmethod(reference_speed)  # (params, solver) -> m/s
-    build = staticmethod(build)  # (builder, params, solver)
 
 
 class BridgeSmall(Bridge):

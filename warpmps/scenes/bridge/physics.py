@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from .._common import tilted_gravity
 from .geometry import _lattice_height
 
 def slope_angle(p) -> float:
@@ -12,8 +13,7 @@ def slope_angle(p) -> float:
 
 def solver_defaults_for(p) -> dict:
     """Gravity tilted by the bed angle (the model is in the channel frame), unless the user sets it."""
-    th = slope_angle(p)
-    return {"gravity": (9.81 * math.sin(th), 0.0, -9.81 * math.cos(th))}
+    return {"gravity": tilted_gravity(slope_angle(p))}
 
 
 def _g_normal(solver):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference_rigid import quat_to_matrix  # noqa: F401  (re-exported: x = c + R(q) s)
+from .reference_rigid import quat_to_matrix  # noqa: F401  (re-exported: x = c + R(q) s)
 
 BODY = ("rigid", "small_rigid")
 

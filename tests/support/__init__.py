@@ -1,5 +1,13 @@
 """Helpers shared by the tests (and benchmarks/divergence.py): kernel-test utilities, CPU kernel
-availability, the round-off perturbation, the shared CI dam-break run."""
+availability, the round-off perturbation, the shared CI dam-break run.
+
+The support package of the tests, importable as ``support`` because pyproject.toml's
+[tool.pytest.ini_options] puts tests/ on the path (``pythonpath = ["tests"]``): this module (the
+helpers above), the float64 NumPy references ``support.reference`` (MPS kernels),
+``support.reference_rigid`` (contact, friction, rigid bodies), ``support.reference_emitters``
+(emitters, bridge gauges), the kernel tests' particle clouds ``support.clouds`` (MPS) and
+``support.rigid_clouds`` (contact, friction), and the CPU/CUDA agreement runs
+``support.agreement_cases``."""
 
 from __future__ import annotations
 

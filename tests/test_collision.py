@@ -1,0 +1,39 @@
+"""The particle collision kernel (terms.launch_collision: pairs closer than alpha d_ij, restitution e)
+against tests/support/reference.py: new velocities and positions within RTOL_SUM of their scale,
+inactive slots copied through.
+
+Clouds, tolerances (RTOL_SUM, RTOL_POINT) and the cut-off BAND: the docstring of tests/support/clouds.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from warpmps import terms
+from warpmps.config import SolverConfig
+
+from support import reference as ref
+from support import assert_close, sentinel_vec3
+from support.clouds import C, RTOL_SUM, assert_passthrough, make_cloud, setup
+
+
+def test_collision(device):
+    alpha, e, dt = 0.8, 0.2, 2.0e-3
+    cfg = SolverConfig(sound_speed=C)
+    cloud = make_cloud(71, thresholds=lambda c: [alpha * 0.5 * (c.d[:, None] + c.d[None, :])])
+    s = setup(cloud, device, cfg)
+    vel = np.zeros((s.cap, 3), np.float32)
+    vel[: s.n] = cloud.v
+    vel[s.n:] = 50.0
+    x_out, v_out = sentinel_vec3(s.cap, device), sentinel_vec3(s.cap, device)
+    dtw = wp.array([dt], dtype=float, device=device)
+    vel_w = wp.array(vel, dtype=wp.vec3, device=device)
+    terms.launch_collision(s.model, s.grid, s.state.particle_count, alpha, e, dtw, s.x, vel_w, x_out, v_out)
+    xw, vw, sx, sv = ref.collision(cloud.x, cloud.v, cloud.d, cloud.kind, cloud.rho, body=cloud.body, alpha=alpha, restitution=e, dt=dt)
+    changed = np.abs(vw - cloud.v).max(1) > 0
+    assert np.count_nonzero(changed) >= 10
+    assert_close(v_out.numpy()[: s.n], vw, sv, RTOL_SUM, "collision v", cloud.kind)
+    assert_close(x_out.numpy()[: s.n], xw, sx, RTOL_SUM, "collision x", cloud.kind)
+    assert_passthrough(x_out, s.x, s.n, "collision x")
+    assert_passthrough(v_out, vel_w, s.n, "collision v")
