@@ -1,4 +1,4 @@
-"""Record the agreement runs of tests/agreement_cases.py on a device (e.g. CUDA on a GPU machine),
+"""Record the agreement runs of tests/support/agreement_cases.py on a device (e.g. CUDA on a GPU machine),
 for tests/test_solver.py::test_cpu_matches_recorded_cuda_run to compare with the CPU.
 
     python benchmarks/agreement.py --device cuda --out tests/data/agreement_cuda.npz
@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
-import agreement_cases  # noqa: E402
+from support import agreement_cases  # noqa: E402
 
 
 def main():

@@ -21,7 +21,7 @@ import numpy as np
 import warpmps
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
-from helpers import perturb_by_roundoff  # noqa: E402
+from support import perturb_by_roundoff  # noqa: E402
 
 
 def dam_break(device, sets):

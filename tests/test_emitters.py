@@ -49,7 +49,8 @@ from warpmps.builder import SceneBuilder
 from warpmps.config import SolverConfig
 from warpmps.emitters import Inflow, LogFeeder
 from warpmps.model import KIND_BY_CODE, KIND_NAMES
-from warpmps.solver import Solver, contact_params
+from warpmps.solver import Solver
+from warpmps.terms import contact_params
 from warpmps.state import COUNTERS
 
 from support import clear_of, f32, make_grid

@@ -19,18 +19,9 @@ so the pressure array is both read and written.
 
 import warp as wp
 
-from .common import FLUID, RIGID, MPSParams, weight
+from .common import FLUID, RIGID, weight
 from .pair_loop import pair_kernel
-from .particles import Particles
-
-
-@wp.struct
-class Inputs:
-    count: wp.array(dtype=wp.int32)  # active particles [1]
-    params: MPSParams
-    props: Particles
-    x: wp.array(dtype=wp.vec3)  # positions (m)
-    p: wp.array(dtype=float)  # pressure (Pa): the water's is read
+from .pressure_min import Inputs  # count, params, props, x and p: what this pass reads too
 
 
 @wp.struct
