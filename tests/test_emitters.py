@@ -194,7 +194,7 @@ def inflow_scene(device, seed, spare):
 
 
 def launch_inflow(model, state, guard_key):
-    solver_like = SimpleNamespace(model=model, state=state, guard_key=guard_key)
+    solver_like = SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard_key))
     Inflow(RELEASE_X, BUFFER_LENGTH, U).stage(solver_like).run()
 
 
@@ -519,7 +519,7 @@ def move_slots(state, slots, to):
 def test_feeder(device):
     model, state, n, feeder = feeder_scene(device, 7, spare=3)
     guard = wp.full(1, NO_TRIP, dtype=wp.int32, device=device)
-    stage = feeder.stage(SimpleNamespace(model=model, state=state, guard_key=guard))
+    stage = feeder.stage(SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard)))
     assert all(abs(q[6]) < 0.99 for q in feeder.release_q), "the release poses must be rotated"
     m = feeder.particles_per_body
     for k, q in enumerate(feeder.release_q):  # the footprints the host computes (float32, from the float32 pose)
@@ -563,7 +563,7 @@ def test_feeder_capacity_and_guard(device):
     m = feeder.particles_per_body
     assert model.capacity == n + m + 3
     guard = wp.full(1, NO_TRIP, dtype=wp.int32, device=device)
-    stage = feeder.stage(SimpleNamespace(model=model, state=state, guard_key=guard))
+    stage = feeder.stage(SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard)))
     s0 = snap(model, state, guard)
     s1 = feeder_run(model, state, guard, stage, 0.1)
     check_release(s0, s1, 0, feeder, "release that fits")
@@ -573,7 +573,7 @@ def test_feeder_capacity_and_guard(device):
     # once tripped, nothing is released (even with room: a fresh scene with the key set)
     model, state, n, feeder = feeder_scene(device, 8, spare=3)
     guard = wp.full(1, 0 * SHIFT + 2, dtype=wp.int32, device=device)
-    stage = feeder.stage(SimpleNamespace(model=model, state=state, guard_key=guard))
+    stage = feeder.stage(SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard)))
     s0 = snap(model, state, guard)
     assert_snapshots_equal(s0, feeder_run(model, state, guard, stage, 1.0), "feeder after a guard trip")
 
