@@ -260,7 +260,7 @@ def test_many_bodies(device):
     q1 = state.body_q.numpy().astype(np.float64)
     assert np.all(np.isfinite(q1))
     exact = q0[:, :3] + v0 * t + 0.5 * g * t * t
-    assert int(solver.body_contacts.numpy().max()) == 0  # none touched another
+    assert int(solver.buffers.body_contacts.numpy().max()) == 0  # none touched another
     assert np.max(np.abs(q1[:, :3] - exact)) <= 1e-4
     x1 = body_particles(model, state)[0]
     for k in (0, 1, 1998, 1999):
