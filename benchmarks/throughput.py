@@ -6,7 +6,9 @@
 The block is the dam_break_3d case scaled so that the water holds about the asked number of
 particles (walls are counted in the total too). Compilation and graph capture happen in a warm-up
 that is not timed. A per-stage breakdown (each stage launched alone in a loop, synchronised) is
-printed with --stages.
+printed with --stages. Each row has the time to solution beside particle-steps/s: simulated seconds
+per wall second, and the mean step as a sound-speed number dt c / d0 (issue 22: a larger stable
+step counts as much as a faster one).
 
     python benchmarks/throughput.py --device cuda --case bridge --steps 200 --stages
 
@@ -87,6 +89,7 @@ def main():
         wp.synchronize_device(dev)
         builds0, fallbacks0 = sim.solver.neighbor_builds, sim.solver.neighbor_fallbacks
         step0 = int(sim.state.step.numpy()[0])
+        time0 = float(sim.state.time.numpy()[0])
         t0 = time.perf_counter()
         if args.flow:
             sim.solver.advance_to(float(sim.state.time.numpy()[0]) + args.flow)
@@ -96,10 +99,14 @@ def main():
         el = time.perf_counter() - t0
         sim.solver.check_guard()
         steps = int(sim.state.step.numpy()[0]) - step0
+        simulated = float(sim.state.time.numpy()[0]) - time0
         total = sim.particle_count
         row = {"label": args.label, "case": args.case, "device": str(dev), "card": dev.name if dev.is_cuda else "cpu", "warp": wp.config.version, "particles": total,
                "fluid": sim.model.kind_count("fluid"), "steps": steps, "flow_s": args.flow, "seconds": el,
-               "particle_steps_per_s": total * steps / el, "ms_per_step": 1e3 * el / steps, "cell_fraction": frac, "set": args.set,
+               "particle_steps_per_s": total * steps / el, "ms_per_step": 1e3 * el / steps,
+               # time to solution: simulated seconds per wall second, and the mean step as a sound-speed number dt c / d0
+               "simulated_s": simulated, "sim_s_per_wall_s": simulated / el,
+               "dt_c_over_d0": simulated / steps * sim.model.sound_speed / sim.model.d0 if steps else None, "cell_fraction": frac, "set": args.set,
                "neighbor_builds": sim.solver.neighbor_builds - builds0, "neighbor_fallback_steps": sim.solver.neighbor_fallbacks - fallbacks0}
         if args.stages:
             row["stage_ms"] = stage_times(sim, max(5, args.steps // 10))

@@ -193,9 +193,18 @@ def inflow_scene(device, seed, spare):
     return model, state, n
 
 
+def solver_stand_in(model, state, guard_key):
+    """What an emitter's stage reads of the solver: model, state, the guard key, and the neighbour
+    list's stale flag (cleared here, so that a test sees whether the stage set it)."""
+    stale = wp.zeros(1, dtype=wp.int32, device=model.device)
+    return SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard_key), neighbors=SimpleNamespace(stale=stale))
+
+
 def launch_inflow(model, state, guard_key):
-    solver_like = SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard_key))
+    """Runs the inflow stage; returns the neighbour list's stale flag it left."""
+    solver_like = solver_stand_in(model, state, guard_key)
     Inflow(RELEASE_X, BUFFER_LENGTH, U).stage(solver_like).run()
+    return int(solver_like.neighbors.stale.numpy()[0])
 
 
 def test_inflow(device):
@@ -205,11 +214,12 @@ def test_inflow(device):
     x_new, crossed, moved = ref.inflow_step(before["x"][:n], names(before["kind"][:n]), dt=f32(DT), velocity=U, release_x=RELEASE_X)
     k = int(crossed.sum())
     assert 2 <= k <= 6 and (moved & ~crossed).sum() >= 8, "the case must have buffer particles that cross and ones that do not"
-    launch_inflow(model, state, guard)
+    stale = launch_inflow(model, state, guard)
     after = snap(model, state, guard)
 
     assert after["guard"] == NO_TRIP
     assert after["count"] == n + k
+    assert stale == 1, "a conversion must mark the step's neighbour list stale (water sees other pairs than a buffer particle)"
     want_counters = before["counters"].copy()
     for c in ("added", "inflow_to_fluid", "next_id"):
         want_counters[COUNTERS[c]] += k
@@ -252,7 +262,7 @@ def test_inflow_guard_tripped(device):
     guard = wp.full(1, 1 * SHIFT + 5, dtype=wp.int32, device=device)
     before = snap(model, state, guard)
     assert ref.inflow_step(before["x"][:n], names(before["kind"][:n]), dt=f32(DT), velocity=U, release_x=RELEASE_X)[1].sum() >= 2
-    launch_inflow(model, state, guard)
+    assert launch_inflow(model, state, guard) == 0, "nothing converted after a trip: the neighbour list stays valid"
     assert_snapshots_equal(before, snap(model, state, guard), "inflow after a guard trip")
 
 
@@ -519,7 +529,8 @@ def move_slots(state, slots, to):
 def test_feeder(device):
     model, state, n, feeder = feeder_scene(device, 7, spare=3)
     guard = wp.full(1, NO_TRIP, dtype=wp.int32, device=device)
-    stage = feeder.stage(SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard)))
+    solver_like = solver_stand_in(model, state, guard)
+    stage = feeder.stage(solver_like)
     assert all(abs(q[6]) < 0.99 for q in feeder.release_q), "the release poses must be rotated"
     m = feeder.particles_per_body
     for k, q in enumerate(feeder.release_q):  # the footprints the host computes (float32, from the float32 pose)
@@ -527,7 +538,9 @@ def test_feeder(device):
     s0 = snap(model, state, guard)
     s = feeder_run(model, state, guard, stage, 0.05)
     assert_snapshots_equal(s0, s, "before the first release time")
+    assert int(solver_like.neighbors.stale.numpy()[0]) == 0, "no release: the neighbour list stays valid"
     s1 = feeder_run(model, state, guard, stage, 0.1)  # body 0 due (at its time exactly), body 1 too: one per launch
+    assert int(solver_like.neighbors.stale.numpy()[0]) == 1, "a release appends slots: the neighbour list must be marked stale"
     lift = check_release(s, s1, 0, feeder, "first release")
     assert lift == pytest.approx(f32(0.28) + 0.5 * f32(0.13) - SURFACE_REF, abs=1e-6), "the lift comes from the highest water in the footprint"
     s2 = feeder_run(model, state, guard, stage, 0.1)
@@ -563,7 +576,7 @@ def test_feeder_capacity_and_guard(device):
     m = feeder.particles_per_body
     assert model.capacity == n + m + 3
     guard = wp.full(1, NO_TRIP, dtype=wp.int32, device=device)
-    stage = feeder.stage(SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard)))
+    stage = feeder.stage(solver_stand_in(model, state, guard))
     s0 = snap(model, state, guard)
     s1 = feeder_run(model, state, guard, stage, 0.1)
     check_release(s0, s1, 0, feeder, "release that fits")
@@ -573,7 +586,7 @@ def test_feeder_capacity_and_guard(device):
     # once tripped, nothing is released (even with room: a fresh scene with the key set)
     model, state, n, feeder = feeder_scene(device, 8, spare=3)
     guard = wp.full(1, 0 * SHIFT + 2, dtype=wp.int32, device=device)
-    stage = feeder.stage(SimpleNamespace(model=model, state=state, buffers=SimpleNamespace(guard_key=guard)))
+    stage = feeder.stage(solver_stand_in(model, state, guard))
     s0 = snap(model, state, guard)
     assert_snapshots_equal(s0, feeder_run(model, state, guard, stage, 1.0), "feeder after a guard trip")
 

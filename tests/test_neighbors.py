@@ -18,6 +18,7 @@ import warp as wp
 
 from warpmps import terms
 from warpmps.config import SolverConfig
+from warpmps.kernels.neighbors import NeighborList, listed
 
 from support import reference as ref
 from support import f32, sentinel_vec3
@@ -100,11 +101,22 @@ def test_neighbor_list_check(device):
         assert int(nbr.ok.numpy()[0]) == ok, f"shift {shift}"
 
 
-@pytest.mark.parametrize("moved", [0.45, 3.0], ids=["within_half_skin", "past_the_skin"])
+@wp.kernel
+def listed_at(nbr: NeighborList, count: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.int32)):
+    """out[i] = 1 where a pair pass at x takes particle i's neighbours from the list."""
+    i = wp.tid()
+    if i < count[0]:
+        out[i] = wp.where(listed(nbr, i, x[i]), 1, 0)
+
+
+@pytest.mark.parametrize("moved", [0.45, 3.0, "one_fast"], ids=["within_half_skin", "past_the_skin", "one_fast_particle"])
 def test_neighbor_list_on_moved_positions(device, moved):
     """The skin: a list built on x serves positions moved by up to half the skin with the same
     pairs as the grid on the moved positions (number density, p_hat, pressure gradient); moved
-    further, the check gives the list up and the passes take the grid, with the same result."""
+    further, the check gives the list up and the passes take the grid, with the same result.
+    One fast particle (moved 0.8 skin, the rest 0.1 skin, a few 0.3 skin) sends only itself and
+    the particles with |d_i| + D > skin to the grid (the per-particle test of kernels/neighbors.py),
+    again with the grid's result."""
     cfg = SolverConfig(sound_speed=C)
     cloud = make_cloud(47)
     s = setup(cloud, device, cfg)
@@ -113,10 +125,26 @@ def test_neighbor_list_on_moved_positions(device, moved):
     dirs = rng.normal(size=(s.n, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     x = s.x.numpy().copy()
-    x[: s.n] += (moved * 0.5 * LIST_SKIN * dirs).astype(np.float32)
+    if moved == "one_fast":
+        dist = np.full(s.n, 0.1 * LIST_SKIN)
+        dist[[3, 11, 17]] = 0.3 * LIST_SKIN  # 0.3 + 0.8 > 1: these take the grid too
+        dist[5] = 0.8 * LIST_SKIN
+    else:
+        dist = np.full(s.n, moved * 0.5 * LIST_SKIN)
+    x[: s.n] += (dist[:, None] * dirs).astype(np.float32)
     xm = wp.array(x, dtype=wp.vec3, device=device)
     terms.launch_check_neighbor_list(s.model, s.state.particle_count, xm, nbr)
-    assert int(nbr.ok.numpy()[0]) == (1 if moved < 1 else 0)
+    assert int(nbr.ok.numpy()[0]) == (1 if moved != "one_fast" and moved < 1 else 0)
+    on_list = wp.zeros(s.cap, dtype=wp.int32, device=device)
+    wp.launch(listed_at, s.cap, inputs=[nbr, s.state.particle_count, xm], outputs=[on_list], device=device)
+    fits = nbr.count.numpy()[: s.n] <= 1024
+    if moved == "one_fast":
+        assert float(nbr.dmax.numpy()[0]) == pytest.approx(0.8 * LIST_SKIN, rel=1e-5)  # D, the largest displacement
+        want = fits & (dist + 0.8 * LIST_SKIN <= LIST_SKIN * (1 + 1e-6))
+        assert want.sum() > s.n // 2 and not want[5] and not want[[3, 11, 17]].any()
+        assert np.array_equal(on_list.numpy()[: s.n] == 1, want), "the per-particle test must keep the slow particles on the list"
+    else:
+        assert np.array_equal(on_list.numpy()[: s.n] == 1, fits & (moved < 1))
     grid = wp.HashGrid(16, 16, 16, device=device)
     grid.build(xm, cfg.re_ratio * float(cloud.d.max()))
     p = wp.array(padded(random_pressure(cloud, rng), s.cap, 1e7), dtype=float, device=device)

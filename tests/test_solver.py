@@ -13,6 +13,7 @@ import warp as wp
 import warpmps
 
 from warpmps.config import SOUND_COURANT_BOUND
+from warpmps.state import COUNTERS
 
 from support import CPU_KERNELS, NO_CPU_REASON, perturb_by_roundoff
 
@@ -220,6 +221,32 @@ def test_neighbor_list_changes_speed_not_results(device):
     lazy, every = runs[0].solver, runs[4].solver
     assert every.neighbor_builds == runs[4].steps and 0 < lazy.neighbor_builds < runs[0].steps
     assert d_roundoff < 1e-2 * 0.02
+
+
+def test_lazy_rebuilds_with_emitters_change_speed_not_results(device):
+    """bridge_small (inflow, outflow, the log feeder from t = 0) with lazy neighbour-list rebuilds,
+    which the emitters keep valid by marking the list stale when they convert or append particles,
+    and with the per-particle validity test on x*: the same run as rebuilding every step, up to
+    what a round-off perturbation of the start grows into over the same steps (bound as in the
+    reordering test). The lazy list is rebuilt on fewer steps, and a log has been released."""
+    kw = dict(device=device, feeder_start=0.0, log_count=2, reorder_interval=0)
+    runs = [warpmps.Simulation("bridge_small", **kw), warpmps.Simulation("bridge_small", neighbor_rebuild="every_step", **kw),
+            warpmps.Simulation("bridge_small", neighbor_rebuild="every_step", **kw)]
+    perturb_by_roundoff(runs[2])
+    assert runs[0].solver.lazy_neighbors and "neighbors_moved" in runs[0].stages
+    assert not runs[1].solver.lazy_neighbors and "neighbors_moved" not in runs[1].stages
+    for sim in runs:
+        sim.run(0.04)
+    assert len({sim.steps for sim in runs}) == 1 and len({sim.particle_count for sim in runs}) == 1
+    assert int(runs[0].state.counters.numpy()[COUNTERS["logs_released"]]) >= 1
+    assert int(runs[0].state.counters.numpy()[COUNTERS["inflow_to_fluid"]]) > 0
+    ids = [np.sort(sim.ids()) for sim in runs]
+    assert all(np.array_equal(ids[0], i) for i in ids[1:])
+    xa, xb, xc = (sim.positions()[np.argsort(sim.ids())] for sim in runs)
+    d_lazy, d_roundoff = np.max(np.abs(xa - xb)), np.max(np.abs(xb - xc))
+    assert d_lazy <= 10.0 * d_roundoff, f"lazy vs every step: {d_lazy:.3g} m; round-off perturbation: {d_roundoff:.3g} m"
+    assert d_roundoff < 1e-2 * runs[0].model.d0
+    assert runs[1].solver.neighbor_builds == runs[1].steps and 0 < runs[0].solver.neighbor_builds < runs[0].steps
 
 
 def test_neighbor_list_falls_back_when_particles_move_past_the_skin(device):

@@ -291,8 +291,9 @@ class SolverConfig:
             the grid on x* for that step).
         neighbor_rebuild: when the neighbour list is rebuilt: every step, or once particles moved.
             With ``"every_step"`` the list is built on every step's x(t); with ``"when_moved"`` it
-            is kept until a particle has moved more than half the skin from where it was built.
-            Scenes with emitters, which change slots after the commit, always rebuild.
+            is kept until a particle has moved more than half the skin from where it was built, or
+            an emitter has added or converted particles (the built-in inflow, outflow and feeder
+            keep the list valid; a scene's own emitter that does not declare so rebuilds it every step).
         term_options: settings of the step's optional terms, term name -> {option: value}. Each
             such term declares its options in its own module (warpmps/terms/, e.g. ``shifting``);
             they are checked when the solver is built. Empty: every optional term at its default.

@@ -2,7 +2,11 @@
 inside the captured step): the soluble-moving-wall inflow, the outflow and the log feeder.
 
 Each is a small object with ``stage(solver) -> Stage``; a scene lists the ones it needs in
-``Setup.post_stages`` and a scene without inflow, outflow or logs to feed has none of them.
+``Setup.post_stages`` and a scene without inflow, outflow or logs to feed has none of them. All
+three keep the step's neighbour list valid (``Stage.keeps_neighbor_list``): the inflow and the
+feeder mark it stale when they convert or append particles, and what the outflow removes is
+parked far below the domain, where a list entry fails the distance test of every pair pass. So
+scenes with emitters keep lazy neighbour-list rebuilds.
 """
 
 from __future__ import annotations
@@ -34,8 +38,10 @@ class Inflow:
         m, s = solver.model, solver.state
         self._count_before = wp.zeros(1, dtype=wp.int32, device=m.device)
         key = solver.buffers.guard_key
+        stale = solver.neighbors.stale
         return Stage("inflow", lambda: ops.launch_inflow(m, s, key, self._count_before, self.release_x, self.buffer_length,
-                                                         self.velocity), [inflow], reads=EMITTER_READS, writes=EMITTER_WRITES)
+                                                         self.velocity, stale), [inflow], reads=EMITTER_READS, writes=EMITTER_WRITES + ("neighbors",),
+                     keeps_neighbor_list=True)
 
 
 class Outflow:
@@ -55,7 +61,8 @@ class Outflow:
         m, s = solver.model, solver.state
         key = solver.buffers.guard_key
         return Stage("outflow", lambda: ops.launch_outflow(m, s, key, self.x_out, self.z_out, self.x_far, self.x_back,
-                                                           self.y_lo, self.y_hi, self.z_floor), [outflow], reads=EMITTER_READS, writes=EMITTER_WRITES)
+                                                           self.y_lo, self.y_hi, self.z_floor), [outflow], reads=EMITTER_READS, writes=EMITTER_WRITES,
+                     keeps_neighbor_list=True)
 
 
 class LogFeeder:
@@ -134,8 +141,9 @@ class LogFeeder:
         self._probe_blocked = wp.zeros(1, dtype=wp.int32, device=dev)
         a = self._arrays
         key = solver.buffers.guard_key
+        stale = solver.neighbors.stale
         return Stage("feeder", lambda: ops.launch_feeder(m, s, key, a["release_time"], a["release_q"], a["release_v"],
                                                          a["release_extent"], self.surface_ref, a["template_kind"], a["template_diameter"],
                                                          a["template_rest"], float(self.shape.density), self._probe_top, self._probe_blocked,
-                                                         self._feed), [feeder], reads=EMITTER_READS + ("time",),
-                     writes=EMITTER_WRITES + ("body_q", "body_v", "body_w", "body_L"))
+                                                         self._feed, stale), [feeder], reads=EMITTER_READS + ("time",),
+                     writes=EMITTER_WRITES + ("body_q", "body_v", "body_w", "body_L", "neighbors"), keeps_neighbor_list=True)

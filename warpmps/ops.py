@@ -54,12 +54,13 @@ def _particle_outputs(model, state):
     return [model.particles, state.particles]
 
 
-def launch_inflow(model, state, guard_key, count_before, release_x, buffer_length, velocity):
-    """Soluble moving wall: move the buffer, turn particles past release_x into water (kernels/inflow.py)."""
+def launch_inflow(model, state, guard_key, count_before, release_x, buffer_length, velocity, neighbors_stale):
+    """Soluble moving wall: move the buffer, turn particles past release_x into water (kernels/inflow.py);
+    neighbors_stale: the step's neighbour-list flag, set when a particle converts."""
     _launch(inflow.snapshot_count, 1, [state.particle_count], [count_before], model.device)
     _launch(inflow.inflow, model.capacity,
             [count_before, guard_key, state.dt, float(release_x), float(buffer_length), wp.vec3(*velocity), model.capacity],
-            _particle_outputs(model, state) + [state.particle_count, state.counters, guard_key], model.device)
+            _particle_outputs(model, state) + [state.particle_count, state.counters, guard_key, neighbors_stale], model.device)
 
 
 def launch_outflow(model, state, guard_key, x_out, z_out, x_far, x_back, y_lo, y_hi, z_floor):
@@ -69,7 +70,7 @@ def launch_outflow(model, state, guard_key, x_out, z_out, x_far, x_back, y_lo, y
 
 
 def launch_feeder(model, state, guard_key, release_time, release_q, release_v, release_extent, surface_ref, template_kind, template_diameter,
-                  template_rest, density, probe_top, probe_blocked, feed):
+                  template_rest, density, probe_top, probe_blocked, feed, neighbors_stale):
     n = template_kind.shape[0]
     probe_top.fill_(-1.0e30)
     probe_blocked.zero_()
@@ -77,7 +78,8 @@ def launch_feeder(model, state, guard_key, release_time, release_q, release_v, r
                                                    model.particle_diameter, state.particle_x], [probe_top, probe_blocked], model.device)
     _launch(feeder.feeder_claim, 1, [state.time, guard_key, release_time, release_q, release_v, probe_top, probe_blocked, float(surface_ref), int(n),
                                      model.capacity],
-            [state.particle_count, state.counters, state.body_q, state.body_v, state.body_w, state.body_L, feed, guard_key], model.device)
+            [state.particle_count, state.counters, state.body_q, state.body_v, state.body_w, state.body_L, feed, guard_key, neighbors_stale],
+            model.device)
     _launch(feeder.feeder_place, n, [feed, state.body_q, release_v, template_kind, template_diameter, template_rest, float(density)],
             _particle_outputs(model, state), model.device)
 

@@ -117,7 +117,8 @@ class Simulation:
             self.diagnostics += Escapes(self.model.solver_config.escape_warn_fraction).diagnostics()
         self.attrs = dict(setup.attrs)
         self.solver = Solver(self.model, self.state, extra_stages=[d.stage for d in self.diagnostics], post_stages=setup.post_stages)
-        self.solver.load_modules()  # the step's kernels, compiled once per machine, with a word when it takes a while
+        # the step's kernels, compiled once per machine, with a word when it takes a while (seconds spent: compile_seconds)
+        self.compile_seconds = self.solver.load_modules()
         self.body_fates = setup.body_fates
         self.body_shapes = setup.body_shapes
         self.solids = setup.solids

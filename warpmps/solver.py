@@ -84,13 +84,22 @@ class GuardTrip(RuntimeError):
 @dataclass
 class Stage:
     """One stage of the step: a name, the launches, the Warp modules they need, and (optionally)
-    the buffers it reads and writes (checked like a term's)."""
+    the buffers it reads and writes (checked like a term's).
+
+    keeps_neighbor_list: for a stage after the commit that adds, converts or removes particles
+    (an emitter), True when it keeps the step's neighbour list valid: it marks the list stale
+    (``solver.neighbors.stale[0] = 1``) whenever it appends a slot or changes a particle's kind
+    to one that sees other pairs, and parks what it removes far from every particle (a list
+    entry then fails the distance test). Lazy neighbour-list rebuilds stay on only if every such
+    stage does; a stage that leaves it False turns them off (the list is rebuilt every step).
+    """
 
     name: str
     run: callable
     modules: list = field(default_factory=list)
     reads: tuple = ()
     writes: tuple = ()
+    keeps_neighbor_list: bool = False
 
 
 class Solver:
@@ -131,9 +140,11 @@ class Solver:
         # the step's neighbour list (built on x(t), used by the passes on x(t) and x*)
         r_max = max(model.params.query_radius, model.params.lap_query_radius)
         skin = cfg.neighbor_skin * model.params.query_radius / model.params.re_ratio  # a fraction of d_max
-        # lazy rebuilds need the slots, kinds and count to stay as they were built: scenes whose
-        # emitters add, convert or remove particles after the commit rebuild every step
-        self.lazy_neighbors = cfg.neighbor_rebuild == "when_moved" and not post_stages
+        # lazy rebuilds: the list is kept until a particle has moved half the skin, or an emitter
+        # (a stage after the commit) has added or converted particles and marked it stale; an
+        # emitter that does not declare that it keeps the list valid (Stage.keeps_neighbor_list)
+        # turns lazy rebuilds off (_assemble)
+        self.lazy_neighbors = cfg.neighbor_rebuild == "when_moved"
         self.neighbors = (neighbors.neighbor_list(cap, cfg.neighbor_list_size, r_max + skin, 0.5 * skin, dev, lazy=self.lazy_neighbors)
                           if cfg.neighbor_list_size > 0 else neighbors.no_neighbor_list(dev))
         if self.neighbors.use:
@@ -194,12 +205,18 @@ class Solver:
             if t is SCENE_STAGES or t is EMITTERS:
                 for make in (extra if t is SCENE_STAGES else post):  # callables solver -> Stage or None
                     stage = make(self)
+                    if stage is not None and t is EMITTERS and not stage.keeps_neighbor_list and self.lazy_neighbors:
+                        self.lazy_neighbors = False  # this emitter may leave the list wrong: rebuild it every step
+                        self.neighbors.lazy = 0
                     if stage is not None:
                         stages.append(stage)
                         checked.append((stage.name, tuple(stage.reads), tuple(stage.writes)))
                 continue
             stages.append(Stage(t.name, t.make(self), list(t.modules_of(self)), t.reads_of(self), t.writes_of(self)))
             checked.append((t.name, stages[-1].reads, stages[-1].writes))
+        if not self.lazy_neighbors:  # an emitter turned lazy rebuilds off: the list is built every step
+            keep = [k for k, st in enumerate(stages) if st.name != neighbors.MOVED.name]
+            stages, checked = [stages[k] for k in keep], [checked[k] for k in keep]
         step_buffers.check_order(checked)
         return stages
 

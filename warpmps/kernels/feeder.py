@@ -76,8 +76,10 @@ def feeder_claim(
     body_L: wp.array(dtype=wp.vec3),
     feed: wp.array(dtype=wp.int32),
     guard_out: wp.array(dtype=wp.int32),
+    neighbors_stale: wp.array(dtype=wp.int32),
 ):
-    """feed = (1, first slot, body, first id) if log counters[released] is due now, else feed[0] = 0."""
+    """feed = (1, first slot, body, first id) if log counters[released] is due now, else feed[0] = 0;
+    a release appends slots, so it marks the step's neighbour list stale (neighbors_stale[0] = 1)."""
     feed[0] = 0
     if guard_key[0] != NO_TRIP:
         return
@@ -98,6 +100,7 @@ def feeder_claim(
     feed[3] = counters[C_NEXT_ID]
     counters[C_NEXT_ID] = counters[C_NEXT_ID] + template_count
     counters[C_ADDED] = counters[C_ADDED] + template_count
+    neighbors_stale[0] = 1
     pose = release_q[k]
     lift = wp.max(probe_top[0] - surface_ref, 0.0)
     body_q[k] = wp.transform(wp.transform_get_translation(pose) + wp.vec3(0.0, 0.0, lift), wp.transform_get_rotation(pose))

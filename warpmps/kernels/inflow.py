@@ -13,7 +13,9 @@ a new buffer particle takes its lattice place one buffer length L_b upstream,
 
 so the buffer keeps its shape and the discharge through the plane is exactly U h B per unit
 time (q = U h per unit width). New particles are appended after the active slots (atomic count),
-get fresh ids, and are counted in ``counters``.
+get fresh ids, and are counted in ``counters``. A conversion changes which pairs the step's
+neighbour list must hold (water sees log particles, a buffer particle does not) and appends a
+slot, so it marks the list stale (rebuilt at the next step's start, kernels/neighbors.py).
 """
 
 import warp as wp
@@ -53,9 +55,11 @@ def inflow(
     count: wp.array(dtype=wp.int32),
     counters: wp.array(dtype=wp.int32),
     guard_out: wp.array(dtype=wp.int32),
+    neighbors_stale: wp.array(dtype=wp.int32),
 ):
     """Move the buffer by U dt; a particle past x_r becomes water and is replaced upstream.
-    guard_out is the guard key (written on a capacity overflow, cause 3)."""
+    guard_out is the guard key (written on a capacity overflow, cause 3); neighbors_stale[0] = 1
+    when a particle converts."""
     i = wp.tid()
     if i >= count_before[0] or guard_key[0] != NO_TRIP or props.kind[i] != INFLOW:
         return
@@ -77,3 +81,4 @@ def inflow(
     state.x[slot] = x - wp.vec3(buffer_length, 0.0, 0.0)
     wp.atomic_add(counters, C_ADDED, 1)
     wp.atomic_add(counters, C_TO_FLUID, 1)
+    neighbors_stale[0] = 1

@@ -46,12 +46,19 @@ class NeighborList:
     Dummy particles get an empty list (they have no sums of their own). The passes that use it
     (viscosity on x(t); number density, p_hat and pressure gradient on x*; the collision pass
     queries the grid with its own small radius) each sum over a subset of those pairs within at
-    most ``radius``, on positions that have moved from x(t) by at most half the skin: ``ok[0]`` is set
-    to 1 at the build and to 0 by :func:`check_neighbor_list` as soon as any particle has moved
-    further, and from then on the passes query the hash grid instead. A particle with more than
-    ``max_neighbors`` neighbours keeps its true count and is always handled by the grid. So the
-    list changes which candidates are visited, never the set of pairs summed. ``use`` = 0
-    disables it.
+    most ``radius`` - skin. On positions moved from the build positions by d_i, a pair (i, j)
+    within that radius was within radius at the build if |d_i| + |d_j| <= skin, so i's list holds
+    all its pairs if
+
+        |d_i| + D <= skin,    D = max_j |d_j|     (the per-particle validity test).
+
+    ``ok[0]`` is 1 while D <= skin / 2 (every list holds: set at each step's build, where the
+    x(t) passes find D <= skin / 2 or a fresh list); :func:`check_neighbor_list` on x* writes D
+    to ``dmax[0]`` and sets ``ok[0]`` = 0 when D is larger. Then each particle tests itself
+    (:func:`listed`): one fast particle sends itself and the particles near the skin to the grid,
+    not every particle. A particle with more than ``max_neighbors`` neighbours keeps its true
+    count and is always handled by the grid. So the list changes which candidates are visited,
+    never the set of pairs summed. ``use`` = 0 disables it.
     """
 
     use: int
@@ -62,18 +69,25 @@ class NeighborList:
     count: wp.array(dtype=wp.int32)
     index: wp.array2d(dtype=wp.int32)
     x_ref: wp.array(dtype=wp.vec3)  # positions at the last build (m)
-    ok: wp.array(dtype=wp.int32)  # 1: the list holds for the passes on x* of this step
+    ok: wp.array(dtype=wp.int32)  # 1: every particle's list holds for the passes on x* of this step
+    dmax: wp.array(dtype=float)  # D, the largest displacement from the build positions found by the check on x* (m)
     stale: wp.array(dtype=wp.int32)  # 1: the next build must run
     fallbacks: wp.array(dtype=wp.int32)  # steps whose passes on x* had to take the grid
     builds: wp.array(dtype=wp.int32)  # builds so far
 
 
 @wp.func
-def listed(nbr: NeighborList, i: int):
-    """Whether particle i's neighbours are all in a valid list."""
+def listed(nbr: NeighborList, i: int, xi: wp.vec3):
+    """Whether particle i, now at xi (the positions the list was last checked on), has all its
+    neighbours in the list: the list holds for every particle (ok), or for i alone by the
+    per-particle test |xi - x_ref_i| + D <= skin; and i's neighbours fit in it."""
     if nbr.use == 0:
         return False
-    return nbr.ok[0] != 0 and nbr.count[i] <= nbr.max_neighbors
+    if nbr.count[i] > nbr.max_neighbors:
+        return False
+    if nbr.ok[0] != 0:
+        return True
+    return wp.length(xi - nbr.x_ref[i]) + nbr.dmax[0] <= 2.0 * nbr.half_skin
 
 
 @wp.kernel
@@ -123,6 +137,7 @@ def neighbor_list_built(nbr: NeighborList):
         nbr.builds[0] = nbr.builds[0] + 1
     nbr.stale[0] = 0
     nbr.ok[0] = 1
+    nbr.dmax[0] = 0.0
 
 
 @wp.kernel
@@ -133,14 +148,22 @@ def check_neighbor_list(
     particle_x: wp.array(dtype=wp.vec3),
     nbr: NeighborList,
 ):
-    """nbr.stale = 1 (and, with invalidate, nbr.ok = 0: the passes on these positions take the
-    grid) if any particle is further than half the skin from where the list was built. A
-    non-finite position counts as too far; removed particles, which no pass sums, are not checked."""
+    """nbr.stale = 1 if any particle is further than half the skin from where the list was built;
+    with invalidate (the check on x*), also nbr.dmax = D, the largest such distance, and nbr.ok = 0
+    if D > skin / 2 (the passes on these positions then test each particle: :func:`listed`). A
+    non-finite position counts as infinitely far; removed particles, which no pass sums, are not
+    checked."""
     i = wp.tid()
     if i >= count[0] or particle_kind[i] == REMOVED:
         return
     dx = particle_x[i] - nbr.x_ref[i]
-    if not (wp.dot(dx, dx) <= nbr.half_skin * nbr.half_skin):
+    d2 = wp.dot(dx, dx)
+    if invalidate != 0:
+        if d2 <= 1.0e30:
+            wp.atomic_max(nbr.dmax, 0, wp.sqrt(d2))
+        else:  # non-finite: no list holds
+            wp.atomic_max(nbr.dmax, 0, 1.0e30)
+    if not (d2 <= nbr.half_skin * nbr.half_skin):
         nbr.stale[0] = 1
         if invalidate != 0:
             nbr.ok[0] = 0

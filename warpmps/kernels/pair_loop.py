@@ -58,7 +58,7 @@ def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None
         if s.skip != 0:
             return
         if wp.static(use_list):
-            if listed(nbr, i):
+            if listed(nbr, i, s.x):
                 for k in range(nbr.count[i]):
                     s = visit(inp, s, i, nbr.index[k, i], n)
                 finish(inp, out, s, i)

@@ -33,6 +33,7 @@ def neighbor_list(capacity, max_neighbors, radius, half_skin, device, use=True, 
     nl.index = wp.zeros((int(max_neighbors), capacity), dtype=wp.int32, device=device)
     nl.x_ref = wp.zeros(capacity, dtype=wp.vec3, device=device)
     nl.ok = wp.ones(1, dtype=wp.int32, device=device)
+    nl.dmax = wp.zeros(1, dtype=float, device=device)
     nl.stale = wp.ones(1, dtype=wp.int32, device=device)
     nl.fallbacks = wp.zeros(1, dtype=wp.int32, device=device)
     nl.builds = wp.zeros(1, dtype=wp.int32, device=device)
