@@ -72,7 +72,9 @@ def test_progress_shows_the_limit_step_not_the_shortened_one(capsys):
 def test_compile_notice_says_what_and_how_long(monkeypatch, capsys):
     """On a cold cache (here: a load that takes 0.8 s), one line says the kernels are compiling
     and one how long it took; on a warm cache (milliseconds) nothing is printed. Only the modules
-    of the scene's step are loaded: a dam break loads no rigid-body kernels."""
+    of the scene's step are loaded: a dam break loads no rigid-body kernels. The pair passes'
+    own Warp modules (kernels/pair_loop.py makes each with module="unique") are in the same
+    parallel load, not compiled one by one at the first step."""
     wp = runtime.init()
     real = wp.force_load
     asked = []
@@ -83,15 +85,17 @@ def test_compile_notice_says_what_and_how_long(monkeypatch, capsys):
         return real(*a, **k)
 
     sim = warpmps.Simulation("dam_break_small", device="cpu")
-    modules = [m for st in sim.solver.stage_list for m in st.modules]
     monkeypatch.setattr(runtime, "_loaded", set())
     monkeypatch.setattr(runtime, "_notices", True)
     monkeypatch.setattr(wp, "force_load", slow)
     elapsed = sim.solver.load_modules()
     err = capsys.readouterr().err
-    assert f"compiling {len(set(modules))} Warp kernel modules for cpu" in err
+    assert f"compiling {len(set(asked))} Warp kernel modules for cpu" in err
     assert f"compiled the kernels in {elapsed:.1f} s" in err and elapsed >= 0.8
     assert "warpmps.kernels.pressure" in asked and "warpmps.kernels.rigid" not in asked and "warpmps.kernels.friction" not in asked
+    for term in ("number_density", "pressure_gradient", "viscosity", "collision"):  # the pair passes' unique modules
+        assert any(name.startswith(term + "_") for name in asked), f"{term}'s kernel module is not loaded with the others"
+    assert not any(name.startswith(("contact_", "friction_")) for name in asked)
     monkeypatch.setattr(wp, "force_load", real)
     monkeypatch.setattr(runtime, "_loaded", set())
     sim.solver.load_modules()  # warm

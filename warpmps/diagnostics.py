@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .kernels import probes
+from .kernels import channel_gauges, deck_force, gauges, probes
 from .model import KIND_NAMES
 from .solver import Stage
 
@@ -25,6 +25,9 @@ class Diagnostic:
     name = ""
     units = ""
     attrs: dict = {}
+    modules: tuple = ()
+    """The kernel modules (Python modules of warpmps.kernels) its stage and sample launch: the
+    Simulation compiles them with the step's, in parallel, before the run."""
 
     def stage(self, solver):
         """A Stage to add to the step, or None."""
@@ -44,6 +47,7 @@ class ProbePressure(Diagnostic):
     """
 
     name = "probe_pressure"
+    modules = (probes, gauges)
     units = "Pa"
 
     def __init__(self, points, depths):
@@ -94,6 +98,7 @@ class WaterLevel(Diagnostic):
     """Water depth (m) above bed points, by the volume method of :mod:`warpmps.kernels.gauges`."""
 
     units = "m"
+    modules = (gauges,)
 
     def __init__(self, name, bed_points, half_width, top):
         self.name = name
@@ -122,6 +127,7 @@ class FrontPosition(Diagnostic):
     within ``band`` (m) of the bed."""
 
     name = "front_position"
+    modules = (gauges,)
     units = "m"
 
     def __init__(self, origin, direction, band):
@@ -163,6 +169,7 @@ class FluidMotion:
 
         class _Energy(Diagnostic):
             name, units = "kinetic_energy", "J"
+            modules = (gauges,)
 
             def sample(self, sim):
                 parent._cache = parent._compute(sim)
@@ -232,6 +239,7 @@ class ChannelLevel(Diagnostic):
     submerged log) volume below each column's highest water particle, over the column area."""
 
     units = "m"
+    modules = (channel_gauges,)
 
     def __init__(self, name, x_center, length, y0, y1, d):
         self.name = name
@@ -259,6 +267,7 @@ class SectionDischarge(Diagnostic):
     slab of ``length`` around it, / length."""
 
     name = "discharge"
+    modules = (channel_gauges,)
     units = "m^3/s"
 
     def __init__(self, x_s, length, y0, y1):
@@ -331,6 +340,7 @@ class Blockage:
 
         class _Ratio(Diagnostic):
             name, units = parent.ratio_name, "1"
+            modules = (channel_gauges,)
 
             def sample(self, sim):
                 return parent._compute(sim)
@@ -454,6 +464,8 @@ class SolidForce(Diagnostic):
     is ``[self, moment] + [water, logs]`` with parts, as ``diagnostics()``; add_diagnostic does
     not expand an object that has ``sample``).
     """
+
+    modules = (deck_force,)
 
     units = "N"
 

@@ -109,19 +109,29 @@ def load_kernels(device, modules):
     todo = [m for m in dict.fromkeys(modules) if (key, m.__name__) not in _loaded]
     if not todo:
         return 0.0
+    # a Python module's Warp modules: its own, and those of kernels made with module="unique"
+    # (the pair passes of kernels/pair_loop.py: one Warp module each, which would otherwise
+    # compile one after another at the first step)
+    warp_modules = {}
+    for m in todo:
+        own = wp.get_module(m.__name__)
+        warp_modules[id(own)] = own
+        for v in vars(m).values():
+            if isinstance(v, wp.Kernel) and v.module is not own:
+                warp_modules[id(v.module)] = v.module
     t0 = time.perf_counter()
     said = threading.Event()
 
     def announce():
         said.set()
         where = getattr(wp.config, "kernel_cache_dir", None)
-        _notice(f"compiling {len(todo)} Warp kernel modules for {key} (once per machine and Warp version; cached in {where}) ...")
+        _notice(f"compiling {len(warp_modules)} Warp kernel modules for {key} (once per machine and Warp version; cached in {where}) ...")
 
     timer = threading.Timer(0.5, announce)
     timer.daemon = True
     timer.start()
     try:
-        wp.force_load(device=device, modules=[wp.get_module(m.__name__) for m in todo], max_workers=max(1, min(8, os.cpu_count() or 1)))
+        wp.force_load(device=device, modules=list(warp_modules.values()), max_workers=max(1, min(8, os.cpu_count() or 1)))
     finally:
         timer.cancel()
     elapsed = time.perf_counter() - t0

@@ -116,9 +116,14 @@ class Simulation:
 
             self.diagnostics += Escapes(self.model.solver_config.escape_warn_fraction).diagnostics()
         self.attrs = dict(setup.attrs)
-        self.solver = Solver(self.model, self.state, extra_stages=[d.stage for d in self.diagnostics], post_stages=setup.post_stages)
-        # the step's kernels, compiled once per machine, with a word when it takes a while (seconds spent: compile_seconds)
-        self.compile_seconds = self.solver.load_modules()
+        from .kernels import reorder
+
+        # the step's kernels and the sampling's, compiled once per machine (in parallel, with a word
+        # when it takes a while; seconds spent: compile_seconds)
+        sampling = [mod for d in self.diagnostics for mod in getattr(d, "modules", ())] + ([reorder] if setup.post_stages else [])  # compaction
+        self.solver = Solver(self.model, self.state, extra_stages=[d.stage for d in self.diagnostics], post_stages=setup.post_stages,
+                             preload=sampling)
+        self.compile_seconds = self.solver.compile_seconds
         self.body_fates = setup.body_fates
         self.body_shapes = setup.body_shapes
         self.solids = setup.solids

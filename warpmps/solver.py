@@ -119,10 +119,12 @@ class Solver:
             :meth:`carried_state`, restored by :meth:`restore_carried_state`).
     """
 
-    def __init__(self, model, state, extra_stages=(), post_stages=()):
+    def __init__(self, model, state, extra_stages=(), post_stages=(), preload=()):
         """extra_stages: callables taking the solver and returning a Stage (or None), run after
         the guard and before the commit; post_stages: the same, run after the commit (stages that
-        add or remove particles: inflow, outflow, feeder)."""
+        add or remove particles: inflow, outflow, feeder); preload: more kernel modules to compile
+        with the step's, in parallel (the diagnostics'). The seconds spent compiling or loading
+        them: ``compile_seconds``."""
         self.model = model
         self.state = state
         cfg = model.solver_config
@@ -179,6 +181,7 @@ class Solver:
         self._graphs = {}
         self.steps_since_reorder = 0
         self.reorders = 0
+        self.compile_seconds = self.load_modules(preload)  # every kernel of the step, in parallel, before the first launch
         # the initial speed for the first dt
         guard.launch_speed_maximum(model, state.particle_count, state.particle_v, self.buffers.speed_max)
 
@@ -331,12 +334,17 @@ class Solver:
         for st in self._stages:
             st.run()
 
-    def load_modules(self):
+    def load_modules(self, extra=()):
         """Compile (or load from Warp's kernel cache) every kernel module the step uses, and only
-        those, in parallel, saying so when it takes a while (warpmps.runtime.load_kernels)."""
+        those (with the reordering's when the step reorders, and ``extra``: e.g. the diagnostics'),
+        in parallel, saying so when it takes a while (warpmps.runtime.load_kernels)."""
         from . import runtime
+        from .kernels import reorder
 
-        return runtime.load_kernels(self.model.device, [mod for st in self._stages for mod in st.modules])
+        mods = [mod for st in self._stages for mod in st.modules]
+        if self.config.reorder_interval > 0:
+            mods.append(reorder)
+        return runtime.load_kernels(self.model.device, mods + list(extra))
 
     def _graph(self, k):
         g = self._graphs.get(k)

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# GPU measurements of issues 18, 21 and 22 on one machine, in phases that each fit one device call
+# (logs and JSON under $OUT; run from the project root with Warp on PYTHONPATH):
+#   PHASE=a18   issue 18: throughput before (.before) and after (.after18) the term refactor
+#   PHASE=b22   issue 22: the bridge before this round (.before22) and now: stage table, 10 s runs
+#   PHASE=tests the CUDA variants of the test suite, the CPU/CUDA agreement record, cold start
+#   PHASE=ens   issue 21: members one after another against worker processes on one GPU
+# Each command has its own timeout, so that a phase cut short keeps what it measured.
+set -u
+OUT=${OUT:-out/gpu}
+mkdir -p "$OUT"
+{ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; python3 -c "import warp; print('warp', warp.config.version)"; date -u; } >> "$OUT/env.txt" 2>&1
+case ${PHASE:-a18} in
+  a18)
+    VERSIONS="before=.before after=.after18" T_RUN=${T_RUN:-120} OUT=$OUT/a18 bash benchmarks/gpu_before_after.sh > "$OUT/a18.log" 2>&1
+    ;;
+  b22)
+    for pair in before22=.before22 head=$PWD; do
+      label=${pair%%=*}; root=${pair#*=}
+      PYTHONPATH=$root:${PYTHONPATH:-} timeout 100 python3 "$root/benchmarks/throughput.py" --device cuda --case bridge --steps 200 --stages \
+        --label "$label" --json "$OUT/b22_throughput.json" >> "$OUT/b22_$label.log" 2>&1
+      echo "$label stages rc=$?" >> "$OUT/runs.txt"
+      PYTHONPATH=$root:${PYTHONPATH:-} timeout 150 python3 "$root/benchmarks/bridge_run.py" --device cuda --duration ${T_BRIDGE:-10} \
+        --out "$OUT/b22_run_$label" >> "$OUT/b22_$label.log" 2>&1
+      echo "$label bridge_run rc=$?" >> "$OUT/runs.txt"
+    done
+    ;;
+  tests)
+    timeout 240 python3 -m pytest -q -k cuda tests > "$OUT/pytest_cuda.log" 2>&1; echo "pytest rc=$?" >> "$OUT/runs.txt"
+    timeout 120 python3 benchmarks/agreement.py --device cuda --out "$OUT/agreement_cuda.npz" > "$OUT/agreement.log" 2>&1; echo "agreement rc=$?" >> "$OUT/runs.txt"
+    timeout 200 python3 benchmarks/cold_start.py --device cuda --case bridge --json "$OUT/cold_start.json" > "$OUT/cold_start.log" 2>&1
+    echo "cold_start rc=$?" >> "$OUT/runs.txt"
+    ;;
+  scaling)
+    timeout ${T_SCALING:-560} python3 benchmarks/bridge_scaling.py --device cuda --json "$OUT/bridge_scaling.json" > "$OUT/bridge_scaling.log" 2>&1
+    echo "scaling rc=$?" >> "$OUT/runs.txt"
+    ;;
+  ens)
+    timeout 560 python3 benchmarks/ensemble_gpu.py --case bridge --members 4 --duration 5 --workers 2,4 --out "$OUT/ens" > "$OUT/ens.log" 2>&1
+    echo "ens rc=$?" >> "$OUT/runs.txt"
+    ;;
+esac
+cat "$OUT/runs.txt" 2>/dev/null
