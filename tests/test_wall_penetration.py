@@ -21,7 +21,9 @@ import warp as wp
 
 import warpmps
 from warpmps.builder import SceneBuilder
+from warpmps import terms
 from warpmps.config import SolverConfig
+from warpmps.kernels.neighbors import NeighborList, listed_static
 from warpmps.scene import Scene
 from warpmps.state import COUNTERS
 from warpmps.terms.wall_penetration import launch_wall_penetration
@@ -55,7 +57,17 @@ def reference(x_b, d_b, x, v, radius):
     return x_out, v_out, moved
 
 
+@wp.kernel
+def static_covered(nbr: NeighborList, count: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec3), radius: float,
+                   out: wp.array(dtype=wp.int32)):
+    i = wp.tid()
+    if i < count[0]:
+        out[i] = wp.where(listed_static(nbr, i, x[i], radius), 1, 0)
+
+
 def test_wall_penetration_against_reference(device):
+    """The correction against the float64 reference, with the boundary candidates from the hash
+    grid and from the step's neighbour list (where it covers the wall particles near x_i)."""
     b = SceneBuilder(D0)
     idx = np.stack(np.meshgrid(np.arange(-3, 4), np.arange(-3, 4), np.arange(-3, 0), indexing="ij"), -1).reshape(-1, 3)
     x_b = (idx + 0.5) * D0  # a floor: cells z in [-3 d, 0), layer 1 (wall) at z = -d/2, dummies below
@@ -74,20 +86,36 @@ def test_wall_penetration_against_reference(device):
     cfg = SolverConfig(sound_speed=10.0)
     model, state = b.finalize(cfg, 10.0, device, overlap_fraction=None)  # the water sits in the wall by design
     grid = make_grid(model, state.particle_x)
-    x_new = wp.clone(state.particle_x)
-    v_new = wp.clone(state.particle_v)
-    corrections = wp.zeros(1, dtype=wp.int32, device=device)
-    launch_wall_penetration(model, grid, state.particle_count, state.particle_x, x_new, v_new, corrections)
-    got_x, got_v = x_new.numpy()[sl], v_new.numpy()[sl]
     kind = model.particle_kind.numpy()
     xs = state.particle_x.numpy().astype(np.float64)
     bnd = (kind == 1) | (kind == 2)
     want_x, want_v, moved = reference(xs[bnd], model.particle_diameter.numpy()[bnd].astype(np.float64), xs[sl],
                                       state.particle_v.numpy()[sl].astype(np.float64), 1.5 * D0)
     assert moved.tolist() == [False, True, True, True, True]
-    assert int(corrections.numpy()[0]) == 4
-    np.testing.assert_allclose(got_x, want_x, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(got_v, want_v, rtol=0, atol=1e-5)
+    # the hash grid alone; the step's neighbour list built on these positions (every water particle
+    # takes it: kernels/neighbors.py listed_static); and that list with particle 1's build position
+    # moved 0.8 d away, past what the list's radius (2.2 d here, so 0.7 d beyond r_w) covers for it (it takes the grid)
+    radius = model.params.query_radius + 0.1 * D0
+    for path in ("grid", "list", "list, one past its reach"):
+        nbr = None
+        if path != "grid":
+            nbr = terms.neighbor_list(model.capacity, 64, radius, 0.05 * D0, device)
+            terms.launch_build_neighbor_list(model, grid, state.particle_count, state.particle_x, nbr)
+            if path != "list":
+                xr = nbr.x_ref.numpy().copy()
+                xr[sl.start + 1, 0] += 0.8 * D0
+                nbr.x_ref.assign(xr)
+            covered = wp.zeros(model.capacity, dtype=wp.int32, device=device)
+            wp.launch(static_covered, model.capacity, inputs=[nbr, state.particle_count, state.particle_x, 1.5 * D0], outputs=[covered], device=device)
+            assert covered.numpy()[sl].tolist() == ([1] * 5 if path == "list" else [1, 0, 1, 1, 1])
+        x_new = wp.clone(state.particle_x)
+        v_new = wp.clone(state.particle_v)
+        corrections = wp.zeros(1, dtype=wp.int32, device=device)
+        launch_wall_penetration(model, grid, state.particle_count, state.particle_x, x_new, v_new, corrections, nbr)
+        got_x, got_v = x_new.numpy()[sl], v_new.numpy()[sl]
+        assert int(corrections.numpy()[0]) == 4, path
+        np.testing.assert_allclose(got_x, want_x, rtol=0, atol=1e-6, err_msg=path)
+        np.testing.assert_allclose(got_v, want_v, rtol=0, atol=1e-5, err_msg=path)
     assert got_x[1, 2] > 0.0  # out of the wall layer into the open
     cell = np.floor(water[3] / D0)
     assert not np.array_equal(np.floor(got_x[3] / D0), cell)  # out of its dummy cell (deeper ones leave over several steps)

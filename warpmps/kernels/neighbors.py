@@ -90,6 +90,19 @@ def listed(nbr: NeighborList, i: int, xi: wp.vec3):
     return wp.length(xi - nbr.x_ref[i]) + nbr.dmax[0] <= 2.0 * nbr.half_skin
 
 
+@wp.func
+def listed_static(nbr: NeighborList, i: int, xi: wp.vec3, radius: float):
+    """Whether particle i, now at xi, has in its list every particle that never moves (walls,
+    dummies) within ``radius`` of xi: such a j was within radius + |xi - x_ref_i| of i at the build,
+    so it is listed if that is at most the list radius (and i's neighbours fit in the list). For
+    passes over the boundary only (kernels/wall_penetration.py), whatever the other particles did."""
+    if nbr.use == 0:
+        return False
+    if nbr.count[i] > nbr.max_neighbors:
+        return False
+    return wp.length(xi - nbr.x_ref[i]) + radius <= nbr.radius
+
+
 @wp.kernel
 def build_neighbor_list(
     grid: wp.uint64,

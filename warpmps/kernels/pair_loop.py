@@ -28,13 +28,15 @@ import warp as wp
 from .neighbors import NeighborList, listed
 
 
-def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None, use_list=True, only=None):
+def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None, use_list=True, only=None, covered=None):
     """The kernel ``name(grid, nbr, inp, out)`` of a pair pass (see the module docstring), over
     one thread per particle slot; inputs, outputs and state are the struct types of ``inp``,
     ``out`` and ``s``. inactive(inp, out, i), if given, runs for the slots i >= count
     (e.g. to pass them through); use_list=False: always the hash grid (``nbr`` unused);
     only: a particle kind (e.g. ``common.FLUID``): the pass runs for particles of that kind alone
-    (the others are left as they are; ``inp.props`` is the particle record)."""
+    (the others are left as they are; ``inp.props`` is the particle record); covered: a Warp
+    function (nbr, i, x_i, radius) -> bool deciding when i's list holds all its candidates, for a
+    pass with its own rule (default :func:`.neighbors.listed`)."""
 
     @wp.func
     def visit(inp: inputs, s: state, i: int, j: int, n: int):
@@ -58,7 +60,12 @@ def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None
         if s.skip != 0:
             return
         if wp.static(use_list):
-            if listed(nbr, i, s.x):
+            on_list = False
+            if wp.static(covered is None):
+                on_list = listed(nbr, i, s.x)
+            else:
+                on_list = covered(nbr, i, s.x, s.radius)
+            if on_list:
                 for k in range(nbr.count[i]):
                     s = visit(inp, s, i, nbr.index[k, i], n)
                 finish(inp, out, s, i)

@@ -11,12 +11,16 @@ the solid. A water particle i is behind the wall when its position x_i (at t + d
 along n_i out of the cell that holds it (to where the ray x_i + t n_i leaves the cell, plus 10^-3 d_j / 2), and
 loses the part of its velocity into the solid, u_i <- u_i - min(u_i . n_i, 0) n_i (the wall is
 inelastic, as the collision model's wall contact with restitution 0). Each correction is counted.
-The candidates are read from x* (walls and dummies do not move: x* is their position).
+The candidates are read from x* (walls and dummies do not move: x* is their position). They come
+from the step's neighbour list where it holds every wall and dummy within r_w of x_i
+(:func:`.neighbors.listed_static`: |x_i - x_ref_i| + r_w at most the list radius, which the list's
+radius, 2.1 d_max plus the skin, leaves 0.6 d_max for), else from the hash grid.
 """
 
 import warp as wp
 
 from .common import DUMMY, FLUID, WALL, MPSParams, weight
+from .neighbors import listed_static
 from .pair_loop import pair_kernel
 from .particles import Particles
 
@@ -99,4 +103,4 @@ def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
     wp.atomic_add(out.corrections, 0, 1)
 
 
-wall_penetration = pair_kernel("wall_penetration", Inputs, Outputs, Sum, begin, pair, finish, use_list=False, only=FLUID)
+wall_penetration = pair_kernel("wall_penetration", Inputs, Outputs, Sum, begin, pair, finish, only=FLUID, covered=listed_static)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from ..kernels import wall_penetration
 from ..state import COUNTERS
-from .base import Term, launch_pairs
+from .base import Term, launch_pairs, with_list
 
 
 def correction_count(counters):
@@ -15,9 +15,10 @@ def correction_count(counters):
     return counters[k:k + 1]
 
 
-def launch_wall_penetration(model, grid, count, x_star, x_new, v_new, corrections):
-    """corrections: int32 [1], += the number of particles put back (see correction_count)."""
-    launch_pairs(model, wall_penetration.wall_penetration, grid, None, dict(x_new=x_new, v_new=v_new, corrections=corrections), count=count,
+def launch_wall_penetration(model, grid, count, x_star, x_new, v_new, corrections, nbr=None):
+    """corrections: int32 [1], += the number of particles put back (see correction_count); nbr:
+    the step's neighbour list (None: the hash grid alone)."""
+    launch_pairs(model, wall_penetration.wall_penetration, grid, nbr, dict(x_new=x_new, v_new=v_new, corrections=corrections), count=count,
                  x=x_star, x_new=x_new)
 
 
@@ -29,8 +30,9 @@ def _needed(solver):
 def _make(solver):
     m, s, b = solver.model, solver.state, solver.buffers
     corrections = correction_count(s.counters)
-    return lambda: launch_wall_penetration(m, solver.grid, s.particle_count, b.particle_x_star, b.particle_x_new, b.particle_v_new, corrections)
+    return lambda: launch_wall_penetration(m, solver.grid, s.particle_count, b.particle_x_star, b.particle_x_new, b.particle_v_new, corrections,
+                                           solver.neighbors)
 
 
-TERM = Term("wall_penetration", _needed, _make, reads=("grid:particle_x_star", "particle_x_star", "particle_x_new", "particle_v_new"),
+TERM = Term("wall_penetration", _needed, _make, reads=lambda s: with_list(s, "grid:particle_x_star", "particle_x_star", "particle_x_new", "particle_v_new"),
             writes=("particle_x_new", "particle_v_new", "counters"), modules=(wall_penetration,))
