@@ -384,7 +384,7 @@ def test_cli_continues_the_sweep_and_prints_the_table(serial, capsys):
     (["--set", "seed=3"], "--seeds N"),
     (["--duration", "0"], "--duration = 0.0"),
     (["--hold-time", "-1"], "--hold-time = -1.0"),
-    (["--workers", "2"], "--workers = 2"),
+    (["--workers", "2", "--scheduler", "serial"], "--workers = 2"),
     (["--device", "tpu"], "--device = 'tpu'"),
 ])
 def test_cli_bad_input(argv, message, tmp_path, capsys):
@@ -455,3 +455,28 @@ def test_one_worker_per_gpu():
     assert [pick_device("cuda", k, 4) for k in range(6)] == ["cuda:0", "cuda:1", "cuda:2", "cuda:3", "cuda:0", "cuda:1"]
     assert pick_device(None, 3, 2) == "cuda:1"
     assert pick_device("cuda:2", 0, 4) == "cuda:2" and pick_device("cpu", 1, 4) == "cpu" and pick_device("cuda", 5, 1) == "cuda"
+
+
+def test_auto_scheduler_picks_a_local_cluster_only_where_it_helps(tmp_path, monkeypatch):
+    """scheduler="auto" (the command line's default): a LocalCluster when Dask is installed and the
+    cluster would have 2 or more workers (here: CPU cores), else serial, saying why."""
+    import warpmps.ensemble.sweep as sw
+
+    members = plan(CASE, 1, {"jitter_yaw": [5.0]})
+    monkeypatch.setattr(sw.os, "cpu_count", lambda: 2)
+    s = Sweep(CASE, members, 0.1, tmp_path / "a", device="cpu", scheduler="auto", progress=False)
+    assert s.scheduler == "local" and s.engine == "a Dask LocalCluster of 2 worker processes"
+    s = Sweep(CASE, members, 0.1, tmp_path / "a", device="cpu", scheduler="auto", workers=3, progress=False)
+    assert s.scheduler == "local" and "3 worker" in s.engine
+    monkeypatch.setattr(sw.os, "cpu_count", lambda: 1)
+    s = Sweep(CASE, members, 0.1, tmp_path / "a", device="cpu", scheduler="auto", progress=False)
+    assert s.scheduler is None and "one CPU core" in s.engine
+    monkeypatch.setattr(sw.os, "cpu_count", lambda: 8)
+
+    def no_dask():
+        raise ImportError("no distributed")
+
+    monkeypatch.setattr(sw, "_import_dask", no_dask)
+    s = Sweep(CASE, members, 0.1, tmp_path / "a", device="cpu", scheduler="auto", progress=False)
+    assert s.scheduler is None and "Dask is not installed" in s.engine
+    assert Sweep(CASE, members, 0.1, tmp_path / "a", device="cpu", progress=False).engine.startswith("serial")  # the Python default

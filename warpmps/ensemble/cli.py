@@ -1,7 +1,7 @@
 """``warpmps sweep``: an ensemble of runs from the command line.
 
     warpmps sweep CASE --seeds N [--seed0 S] [--set NAME=V1,V2,... ...] [--duration T] [--out DIR]
-                  [--device cpu|cuda] [--scheduler local|ADDRESS] [--workers N] [--hold-time S]
+                  [--device cpu|cuda] [--scheduler auto|local|serial|ADDRESS] [--workers N] [--hold-time S]
                   [--plot] [--quiet]
 
 ``--set NAME=V1,V2`` sweeps NAME over the values (one value: the same for every member); each value
@@ -42,10 +42,12 @@ def add_parser(subparsers, parents=()):
     s.add_argument("--duration", type=float, default=None, metavar="T", help="model seconds per member (default: the case's)")
     s.add_argument("--out", default="out/sweep", metavar="DIR", help="the sweep's folder (default: ./out/sweep)")
     s.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
-    s.add_argument("--scheduler", default=None, metavar="local|ADDRESS",
-                   help="run the members as Dask tasks: 'local' (a cluster of worker processes here) or a scheduler address "
-                        "(tcp://host:8786); default: one after another in this process")
-    s.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes of --scheduler local (default: one per GPU on CUDA, else the CPU cores)")
+    s.add_argument("--scheduler", default="auto", metavar="auto|local|serial|ADDRESS",
+                   help="where the members run: 'local' (Dask tasks on a cluster of worker processes here: one per GPU on CUDA, "
+                        "else one per CPU core), 'serial' (one after another in this process), a Dask scheduler address "
+                        "(tcp://host:8786), or 'auto' (the default: local when Dask is installed and the cluster would have "
+                        "2 or more workers, else serial)")
+    s.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes of --scheduler local or auto (default: one per GPU on CUDA, else the CPU cores)")
     s.add_argument("--hold-time", type=float, default=1.0, metavar="S",
                    help="model seconds a log must stay held at the deck for the bridge to count as blocked (default 1)")
     s.add_argument("--plot", action="store_true", help="also draw DIR/sweep_probability_<param>.png and sweep_rise_<param>.png")
@@ -109,13 +111,14 @@ def main(args) -> int:
             members = plan(args.case, seeds=args.seeds, grid=grid, seed0=args.seed0)
         for w in said:
             print(f"warpmps: warning: {w.message}", file=sys.stderr)
-        sweep = Sweep(args.case, members, duration, args.out, device=args.device, scheduler=args.scheduler, workers=args.workers,
+        sweep = Sweep(args.case, members, duration, args.out, device=args.device, scheduler=None if args.scheduler == "serial" else args.scheduler,
+                      workers=args.workers,
                       progress=not args.quiet, hold_time=args.hold_time)
     except (ConfigError, ValueError) as e:
         return _fail(_options(str(e)))
     print(f"warpmps: sweep of {args.case}: {len(members)} members ({args.seeds} seed{'s' if args.seeds != 1 else ''} x "
           f"{len(members) // max(1, len(sweep.seeds()))} grid points), {duration:g} s each, "
-          f"{'serially' if args.scheduler is None else 'on Dask (' + args.scheduler + ')'}, into {args.out}", file=sys.stderr)
+          f"on {sweep.engine}, into {args.out}", file=sys.stderr)
     code = EXIT_OK
     from .. import runtime
 

@@ -68,7 +68,11 @@ Other cases: ``<series>_last``, ``<series>_max`` and ``<series>_min`` of every s
 
 Engines
 -------
-``scheduler=None``: the members one after another in this process. ``scheduler="local"``: a Dask
+``scheduler=None`` (the Python default): the members one after another in this process.
+``scheduler="auto"`` (the default of ``warpmps sweep``): a local cluster as below when Dask is
+installed and it would have two or more workers (several GPUs, or a CPU sweep on a machine with
+several cores), else serial; ``Sweep.engine`` (and the command's first line) says which and why.
+``scheduler="local"``: a Dask
 ``LocalCluster`` of ``workers`` worker processes of one thread each (default: one per GPU on a
 CUDA sweep, worker k on ``cuda:{k mod GPUs}``; else the CPU cores, as Warp's CPU kernels use one);
 any other string: the address of a running Dask scheduler (``tcp://host:8786``), whose workers
@@ -541,7 +545,9 @@ class Sweep:
         duration: model seconds each member runs.
         out_dir: the sweep's folder.
         device: 'cpu', 'cuda', 'cuda:N' or None (CUDA when present), for every member.
-        scheduler: None (serial, here), "local" (a Dask LocalCluster) or a Dask scheduler address.
+        scheduler: None (serial, here), "local" (a Dask LocalCluster), "auto" (a LocalCluster when
+            Dask is installed and it would have 2 or more workers, else serial: ``engine`` says
+            which and why; the command line's default) or a Dask scheduler address.
         workers: worker processes of the local cluster (default: one per GPU on a CUDA sweep, else the CPU cores).
         progress: a tqdm line of members done.
         hold_time: seconds a log must be held at the deck to count as blocked (bridge cases).
@@ -580,18 +586,41 @@ class Sweep:
             raise ConfigError(f"device = {device!r}: allowed 'cpu', 'cuda', 'cuda:N' or None")
         self.device = device
         if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
-            raise ConfigError(f"scheduler = {scheduler!r}: allowed None (serial), 'local' or a Dask scheduler address")
-        self.scheduler = scheduler
+            raise ConfigError(f"scheduler = {scheduler!r}: allowed None (serial), 'local', 'auto' or a Dask scheduler address")
         if workers is not None:
             if not _is_int(workers) or workers < 1:
                 raise ConfigError(f"workers = {workers!r} must be an integer >= 1")
-            if scheduler != "local":
+            if scheduler not in ("local", "auto"):
                 raise ConfigError(f"workers = {workers}: the number of workers is for scheduler = 'local' (a cluster at an address has its own)")
         self.workers = workers
+        self.requested_scheduler = scheduler
+        self.scheduler, self.engine = self._resolve_scheduler(scheduler)
         self.progress = bool(progress)
         self.summaries = {}
         self.ran = []
         self.failed = {}
+
+    def _local_workers(self):
+        """The worker count of a local cluster: ``workers``, else one per GPU on a CUDA sweep, else the CPU cores."""
+        gpus = _gpu_count() if self.device in (None, "cuda") else 0
+        return self.workers or (gpus if gpus > 1 else None) or (1 if gpus == 1 else None) or os.cpu_count() or 1
+
+    def _resolve_scheduler(self, scheduler):
+        """(scheduler, engine): "auto" becomes "local" when Dask is installed and the local cluster
+        would have 2 or more workers, else None (serial); engine says which, and why."""
+        if scheduler is None:
+            return None, "serial (in this process)"
+        if scheduler != "auto":
+            return scheduler, ("a Dask LocalCluster" if scheduler == "local" else f"the Dask scheduler at {scheduler}")
+        try:
+            _import_dask()
+        except ImportError:
+            return None, "serial (in this process: Dask is not installed; pip install 'warpmps[ensemble]' for a local cluster)"
+        n = self._local_workers()
+        if n < 2:
+            what = "one GPU" if self.device != "cpu" and _gpu_count() == 1 else "one CPU core"
+            return None, f"serial (in this process: {what}, a local cluster would have one worker)"
+        return "local", f"a Dask LocalCluster of {n} worker processes"
 
     # ------------------------------------------------------------------ arguments and resume
     def arguments(self) -> dict:
@@ -796,8 +825,7 @@ class Sweep:
                 return Client(self.scheduler, timeout="10s"), None
             except (OSError, TimeoutError, ValueError) as e:
                 raise ConfigError(f"scheduler = {self.scheduler!r}: cannot reach a Dask scheduler there ({e})") from None
-        gpus = _gpu_count() if self.device in (None, "cuda") else 0
-        n = self.workers or (gpus if gpus > 1 else None) or (1 if gpus == 1 else None) or os.cpu_count() or 1
+        n = self._local_workers()
         try:
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR)
         except RuntimeError as e:  # a worker process failed to start
