@@ -5,6 +5,7 @@
 #   PHASE=b22   issue 22: the bridge before this round (.before22) and now: stage table, 10 s runs
 #   PHASE=tests the CUDA variants of the test suite, the CPU/CUDA agreement record, cold start
 #   PHASE=ens   issue 21: members one after another against worker processes on one GPU
+#   PHASE=peer  issue 22: PySPH's OpenCL backend against warpmps at the block's sizes (carry .peer too)
 # Each command has its own timeout, so that a phase cut short keeps what it measured.
 set -u
 OUT=${OUT:-out/gpu}
@@ -34,6 +35,13 @@ case ${PHASE:-a18} in
   scaling)
     timeout ${T_SCALING:-560} python3 benchmarks/bridge_scaling.py --device cuda --json "$OUT/bridge_scaling.json" > "$OUT/bridge_scaling.log" 2>&1
     echo "scaling rc=$?" >> "$OUT/runs.txt"
+    ;;
+  peer)
+    { bash .peer/install.sh && . /tmp/peer_site/env.sh; } > "$OUT/peer_install.log" 2>&1; echo "peer install rc=$?" >> "$OUT/runs.txt"
+    ls /etc/OpenCL/vendors/ >> "$OUT/peer_install.log" 2>&1
+    timeout 500 python3 benchmarks/peer_pysph.py --engine both --backend opencl --device cuda --pysph-python python3 \
+      --fluid 250000 1000000 --steps 200 --json "$OUT/peer_gpu.json" > "$OUT/peer_gpu.log" 2>&1
+    echo "peer rc=$?" >> "$OUT/runs.txt"
     ;;
   ens)
     timeout 560 python3 benchmarks/ensemble_gpu.py --case bridge --members 4 --duration 5 --workers 2,4 --out "$OUT/ens" > "$OUT/ens.log" 2>&1

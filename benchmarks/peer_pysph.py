@@ -29,7 +29,9 @@ so its output writing and the end of ``solve()`` are outside the window; warpmps
 Each row: engine, version, backend and threads, fluid and total particles (fluid + walls; PySPH's
 boundary and obstacle, warpmps' wall and dummy), steps, wall seconds, particle-steps/s with the
 fluid alone and with all particles, the mean step dt (simulated time / steps), the sound speed c,
-the spacing dx, dt c / dx, and simulated seconds per wall second. PySPH's CPU backend is
+the spacing dx, dt c / dx, simulated seconds per wall second, and (since the two cases differ in
+size, so that their simulated seconds do not compare) fluid particle-steps/s x dt c / dx: fluid
+particles times simulated time in units of dx / c, per wall second. PySPH's CPU backend is
 ``openmp`` (its Cython code with OpenMP, ``--threads`` = OMP_NUM_THREADS, 2 by default) or
 ``cython`` (one thread); ``opencl`` and ``cuda`` need pyopencl / pycuda and a GPU. warpmps' CPU
 kernels (Warp's CPU backend) run on one thread.
@@ -48,6 +50,14 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT_PYSPH_PYTHON = "/work/pysphenv/bin/python"
+
+
+def finish(row):
+    """The scale-free time to solution: fluid particles times simulated time in units of dx / c, per wall
+    second (= fluid particle-steps/s x dt c / dx). The two cases differ in size (and so in dx and c), so
+    their simulated seconds per wall second do not compare; this does."""
+    row["fluid_acoustic_units_per_s"] = row["particle_steps_per_s_fluid"] * row["dt_c_over_dx"]
+    return row
 
 
 # ----------------------------------------------------------------------------------------- PySPH
@@ -109,11 +119,25 @@ def run_pysph(args, n_fluid):
             sys.exit("--backend cuda: pycuda compiles the generated kernels with nvcc, which is not on PATH")
 
     import numpy as np
+    if sys.version_info >= (3, 12):
+        import setuptools  # noqa: F401  (compyle imports distutils, which 3.12 has only as setuptools' copy)
     import compyle
-    import cyarray  # noqa: F401
     import pysph
     from compyle.config import get_config
     from pysph.examples import dam_break_3d as example
+
+    card = "cpu"
+    if args.backend == "opencl":  # a GPU device unless PYOPENCL_CTX picks one (the first platform may be a CPU's)
+        import pyopencl as cl
+        from compyle.opencl import get_context, set_context
+        gpus = [d for p in cl.get_platforms() for d in p.get_devices() if d.type & cl.device_type.GPU]
+        if gpus and "PYOPENCL_CTX" not in os.environ:
+            set_context(cl.Context([gpus[0]]))
+        card = get_context().devices[0].name
+    elif args.backend == "cuda":
+        import pycuda.autoinit  # noqa: F401  (what compyle uses)
+        import pycuda.driver as drv
+        card = drv.Context.get_device().name()
 
     dx = args.dx if args.dx else pysph_spacing(n_fluid)
     out = tempfile.mkdtemp(prefix="peer_pysph_")
@@ -154,7 +178,7 @@ def run_pysph(args, n_fluid):
             threads = 1
     dt = simulated / steps
     row = {"engine": "pysph", "version": pysph.__version__, "compyle": compyle.__version__, "numpy": np.__version__,
-           "python": sys.version.split()[0], "backend": args.backend, "openmp": bool(cfg.use_openmp), "threads": threads,
+           "python": sys.version.split()[0], "backend": args.backend, "card": card, "openmp": bool(cfg.use_openmp), "threads": threads,
            "precision": "float64" if (args.backend in ("openmp", "cython") or cfg.use_double) else "float32",
            "case": "pysph.examples.dam_break_3d (SPHERIC test 2, with obstacle)", "method": "WCSPH, WendlandQuintic h=1.3dx, EPEC",
            "fluid": nf, "particles": total, "counts": counts, "dx": dx, "steps": steps, "warmup": warmup,
@@ -162,7 +186,7 @@ def run_pysph(args, n_fluid):
            "particle_steps_per_s_fluid": nf * steps / el, "particle_steps_per_s": total * steps / el,
            "dt_mean": dt, "c": c, "dt_c_over_dx": dt * c / dx, "simulated_s": simulated, "sim_s_per_wall_s": simulated / el,
            "setup_s": setup_s, "solve_s": total_s, "target_fluid": n_fluid}
-    return row
+    return finish(row)
 
 
 # --------------------------------------------------------------------------------------- warpmps
@@ -207,7 +231,7 @@ def run_warpmps(args, n_fluid):
            "particle_steps_per_s_fluid": nf * steps / el, "particle_steps_per_s": total * steps / el,
            "dt_mean": dt, "c": c, "dt_c_over_dx": dt * c / d0, "simulated_s": simulated, "sim_s_per_wall_s": simulated / el,
            "setup_s": setup_s, "target_fluid": n_fluid}
-    return row
+    return finish(row)
 
 
 # ------------------------------------------------------------------------------------------ both
@@ -225,9 +249,10 @@ def child(python, engine, n_fluid, args, extra=()):
         cmd += ["--device", args.device]
     print("$ " + " ".join(cmd), file=sys.stderr, flush=True)
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-    sys.stderr.write(p.stdout)
+    lines = p.stdout.splitlines()
+    rows = [json.loads(line) for line in lines if line.startswith("{")]
+    sys.stderr.write("".join(line + "\n" for line in lines if not line.startswith("{")))  # the row is printed by main
     sys.stderr.flush()
-    rows = [json.loads(line) for line in p.stdout.splitlines() if line.startswith("{")]
     if p.returncode or not rows:
         raise SystemExit(f"{engine} run failed (exit {p.returncode})")
     return rows[-1]
@@ -265,13 +290,13 @@ def main():
         print(json.dumps(rows[-1]), flush=True)
     if args.engine == "both":
         hdr = f"{'engine':8} {'backend':12} {'fluid':>7} {'total':>7} {'steps':>5} {'ms/step':>8} " \
-              f"{'p-steps/s fluid':>15} {'p-steps/s all':>13} {'dt c/dx':>7} {'sim s/wall s':>12}"
+              f"{'p-steps/s fluid':>15} {'p-steps/s all':>13} {'dt c/dx':>7} {'sim s/wall s':>12} {'fluid x dt c/dx /s':>18}"
         print(hdr, file=sys.stderr)
         for r in rows:
             be = r["backend"] + (f"x{r['threads']}" if r.get("threads") else "")
             print(f"{r['engine']:8} {be:12} {r['fluid']:7d} {r['particles']:7d} {r['steps']:5d} {r['ms_per_step']:8.1f} "
                   f"{r['particle_steps_per_s_fluid']:15.4g} {r['particle_steps_per_s']:13.4g} {r['dt_c_over_dx']:7.3f} "
-                  f"{r['sim_s_per_wall_s']:12.4g}", file=sys.stderr)
+                  f"{r['sim_s_per_wall_s']:12.4g} {r['fluid_acoustic_units_per_s']:18.4g}", file=sys.stderr)
     if args.json:  # appends to an existing file, so that several runs collect in one
         try:
             with open(args.json) as f:
