@@ -14,7 +14,7 @@ from warpmps import terms
 from warpmps.config import SolverConfig
 
 from support import reference as ref
-from support import assert_close, sentinel_vec3
+from support import assert_close, make_grid, sentinel_vec3
 from support.clouds import C, RTOL_SUM, assert_passthrough, make_cloud, setup
 
 
@@ -37,3 +37,22 @@ def test_collision(device):
     assert_close(x_out.numpy()[: s.n], xw, sx, RTOL_SUM, "collision x", cloud.kind)
     assert_passthrough(x_out, s.x, s.n, "collision x")
     assert_passthrough(v_out, vel_w, s.n, "collision v")
+
+    # the step queries the grid of x(t), built before the predictor moved the particles: a grid on
+    # positions up to two cell sizes from these (so that the cells around a particle need not hold
+    # its partners), queried with the radius widened by their largest distance (terms/collision.py),
+    # finds the same partners; without the widening it misses some
+    rng = np.random.default_rng(5)
+    shift = rng.normal(size=(s.cap, 3))
+    cell = max(s.model.params.query_radius, s.model.params.lap_query_radius)
+    shift *= (2.0 * cell * rng.uniform(0.2, 1.0, s.cap) / np.linalg.norm(shift, axis=1))[:, None]
+    x_old = wp.array((s.x.numpy() + shift).astype(np.float32), dtype=wp.vec3, device=device)
+    old_grid = make_grid(s.model, x_old)
+    for widen in (True, False):
+        x2, v2 = sentinel_vec3(s.cap, device), sentinel_vec3(s.cap, device)
+        terms.launch_collision(s.model, old_grid, s.state.particle_count, alpha, e, dtw, s.x, vel_w, x2, v2, x_grid=x_old if widen else None)
+        if widen:
+            assert_close(v2.numpy()[: s.n], vw, sv, RTOL_SUM, "collision v, grid of moved positions", cloud.kind)
+            assert_close(x2.numpy()[: s.n], xw, sx, RTOL_SUM, "collision x, grid of moved positions", cloud.kind)
+        else:
+            assert not np.allclose(v2.numpy()[: s.n], vw, rtol=0, atol=1e-6), "the case must need the widening"

@@ -33,13 +33,12 @@ EMITTERS = "<emitters>"
 
 STEP = (
     clock.CLOCK,                 # dt from the CFL, sound-speed and viscous limits, on the device
-    grid.GRID_X,                 # hash grid on x(t)                               (with viscosity or the neighbour list)
+    grid.GRID_X,                 # hash grid on x(t)                 (with viscosity, the neighbour list or collisions)
     neighbors.MOVED,             # lazy rebuilds: is the list due?
     neighbors.BUILD,             # the step's neighbour list on x(t), radius plus skin
     viscosity.TERM,              # nu <lap u> (eq. 3-4)                              (only if nu > 0)
     integration.PREDICTOR,       # u* = u + dt (nu lap u + g),  x* = x + dt u*
-    grid.GRID_PREDICTED,         # hash grid on the predicted positions              (only with collisions)
-    collision.TERM,              # Koshizuka & Oka collision model -> (x*, u*)       (only with collisions)
+    collision.TERM,              # Koshizuka & Oka collision model -> (x*, u*)       (only with collisions; on the grid of x(t))
     grid.GRID_STAR,              # hash grid on x*
     neighbors.CHECK,             # the list stays in use on x* only if no particle moved more than half the skin
     number_density.TERM,         # n*(x*) (eq. 8)

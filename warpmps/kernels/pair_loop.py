@@ -28,7 +28,7 @@ import warp as wp
 from .neighbors import NeighborList, listed
 
 
-def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None, use_list=True, only=None, covered=None):
+def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None, use_list=True, only=None, covered=None, slack=False):
     """The kernel ``name(grid, nbr, inp, out)`` of a pair pass (see the module docstring), over
     one thread per particle slot; inputs, outputs and state are the struct types of ``inp``,
     ``out`` and ``s``. inactive(inp, out, i), if given, runs for the slots i >= count
@@ -36,7 +36,10 @@ def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None
     only: a particle kind (e.g. ``common.FLUID``): the pass runs for particles of that kind alone
     (the others are left as they are; ``inp.props`` is the particle record); covered: a Warp
     function (nbr, i, x_i, radius) -> bool deciding when i's list holds all its candidates, for a
-    pass with its own rule (default :func:`.neighbors.listed`)."""
+    pass with its own rule (default :func:`.neighbors.listed`); slack: the hash grid was built on
+    other positions than ``inp.x``, each within ``inp.grid_slack[0]`` (m) of them, and the grid
+    query is widened by that much (a candidate within the radius now was within radius + slack of
+    the query centre where the grid holds it), so a grid built earlier in the step serves the pass."""
 
     @wp.func
     def visit(inp: inputs, s: state, i: int, j: int, n: int):
@@ -70,7 +73,10 @@ def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None
                     s = visit(inp, s, i, nbr.index[k, i], n)
                 finish(inp, out, s, i)
                 return
-        for j in wp.hash_grid_query(grid, s.x, s.radius):
+        reach = s.radius
+        if wp.static(slack):
+            reach = s.radius + inp.grid_slack[0]
+        for j in wp.hash_grid_query(grid, s.x, reach):
             s = visit(inp, s, i, j, n)
         finish(inp, out, s, i)
 

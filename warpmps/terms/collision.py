@@ -1,21 +1,38 @@
-"""Collision model on the predicted state (kernels/collision.py): (x_pred, u_pred) -> (x*, u*)."""
+"""Collision model on the predicted state (kernels/collision.py): (x_pred, u_pred) -> (x*, u*).
+
+The pass queries the step's hash grid of x(t) (``grid``), widened by the largest predictor
+displacement, so the step builds no grid on the predicted positions."""
 
 from __future__ import annotations
 
+import warp as wp
+
+from ..buffers import Buffer
 from ..kernels import collision
+from ..launch import launch
 from .base import Term, launch_pairs
 
 
-def launch_collision(model, grid, count, alpha, restitution, dt, x, v, x_out, v_out):
+def launch_collision(model, grid, count, alpha, restitution, dt, x, v, x_out, v_out, x_grid=None, grid_slack=None):
+    """x_grid: the positions the grid was built on (None: x itself, no widening); grid_slack: a
+    float [1] scratch array for their largest distance from x (allocated here when None)."""
+    if grid_slack is None:
+        grid_slack = wp.zeros(1, dtype=float, device=model.device)
+    grid_slack.zero_()
+    if x_grid is not None:
+        launch(collision.displacement_max, model.capacity, [count, x_grid, x], [grid_slack], model.device)
     launch_pairs(model, collision.collision, grid, None, dict(x=x_out, v=v_out), count=count, alpha=float(alpha), restitution=float(restitution),
-                 dt=dt, x=x, v=v)
+                 dt=dt, x=x, v=v, grid_slack=grid_slack)
 
 
 def _make(solver):
     m, s, b, cfg = solver.model, solver.state, solver.buffers, solver.config
     return lambda: launch_collision(m, solver.grid, s.particle_count, cfg.collision_distance, cfg.restitution, s.dt,
-                                    b.particle_x_pred, b.particle_v_pred, b.particle_x_star, b.particle_v_star)
+                                    b.particle_x_pred, b.particle_v_pred, b.particle_x_star, b.particle_v_star,
+                                    x_grid=s.particle_x, grid_slack=b.grid_slack)
 
 
-TERM = Term("collision", lambda s: s.config.collision == "on", _make, reads=("grid:particle_x_pred", "dt", "particle_x_pred", "particle_v_pred"),
-            writes=("particle_x_star", "particle_v_star"), modules=(collision,))
+TERM = Term("collision", lambda s: s.config.collision == "on", _make,
+            reads=("grid:particle_x", "particle_x", "dt", "particle_x_pred", "particle_v_pred"),
+            writes=("grid_slack", "particle_x_star", "particle_v_star"), modules=(collision,),
+            buffers=(Buffer("grid_slack", float, 1, "the largest predictor displacement, the collision query's widening (m)"),))

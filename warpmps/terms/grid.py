@@ -14,9 +14,8 @@ def _grid(name, positions, needed):
     return Term(name, needed, make, reads=(positions,), writes=("grid:" + positions,))
 
 
-GRID_X = _grid("grid", "particle_x", lambda s: s.config.nu > 0.0 or s.neighbors.use)
-"""On x(t): for viscosity and the neighbour-list build."""
-GRID_PREDICTED = _grid("grid_predicted", "particle_x_pred", lambda s: s.config.collision == "on")
-"""On the predictor's positions: for the collision pass."""
+GRID_X = _grid("grid", "particle_x", lambda s: s.config.nu > 0.0 or s.neighbors.use or s.config.collision == "on")
+"""On x(t): for viscosity, the neighbour-list build and the collision pass (which queries it
+around the predicted positions, widened by the largest predictor displacement: terms/collision.py)."""
 GRID_STAR = _grid("grid_star", "particle_x_star", lambda s: True)
 """On x*: for the passes on x* (where the neighbour list does not hold) and the solid passes."""
