@@ -19,6 +19,7 @@ import warp as wp
 from warpmps import terms
 from warpmps.config import SolverConfig
 from warpmps.kernels.neighbors import NeighborList, listed
+from warpmps.terms.grid import launch_displacement_max
 
 from support import reference as ref
 from support import f32, sentinel_vec3
@@ -149,14 +150,24 @@ def test_neighbor_list_on_moved_positions(device, moved):
     grid.build(xm, cfg.re_ratio * float(cloud.d.max()))
     p = wp.array(padded(random_pressure(cloud, rng), s.cap, 1e7), dtype=float, device=device)
     v = wp.zeros(s.cap, dtype=wp.vec3, device=device)
+    # the step's grid is built on the positions before the move (x(t)): the grid passes widen their
+    # queries by the largest move, D = max |xm - x| (terms/grid.py), and find the same pairs
+    old_grid = wp.HashGrid(16, 16, 16, device=device)
+    old_grid.build(s.x, cfg.re_ratio * float(cloud.d.max()))
+    slack = wp.zeros(1, dtype=float, device=device)
+    launch_displacement_max(s.model, s.state.particle_count, s.x, xm, slack)
+    assert float(slack.numpy()[0]) == pytest.approx(float(np.max(dist)), rel=1e-4)
     outs = []
-    for lst in (nbr, None):
+    for lst, g, sl in ((nbr, grid, None), (None, grid, None), (None, old_grid, slack)):
         n_out, pm_out, a_out = sentinel_scalar(s.cap, device), sentinel_scalar(s.cap, device), sentinel_vec3(s.cap, device)
-        terms.launch_number_density(s.model, grid, s.state.particle_count, xm, n_out, lst)
-        terms.launch_pressure_min(s.model, grid, s.state.particle_count, xm, p, pm_out, lst)
-        terms.launch_pressure_gradient(s.model, grid, s.state.particle_count, 1, 0.0, xm, v, p, pm_out, a_out, lst)
+        terms.launch_number_density(s.model, g, s.state.particle_count, xm, n_out, lst, sl)
+        terms.launch_pressure_min(s.model, g, s.state.particle_count, xm, p, pm_out, lst, sl)
+        terms.launch_pressure_gradient(s.model, g, s.state.particle_count, 1, 0.0, xm, v, p, pm_out, a_out, lst, sl)
         outs.append([o.numpy()[: s.n] for o in (n_out, pm_out, a_out)])
-    (n1, pm1, a1), (n2, pm2, a2) = outs
+    (n1, pm1, a1), (n2, pm2, a2), (n3, pm3, a3) = outs
+    assert np.array_equal(pm3, pm2)
+    np.testing.assert_allclose(n3, n2, rtol=1e-5, atol=1e-6 * np.abs(n2).max())
+    np.testing.assert_allclose(a3, a2, rtol=1e-4, atol=1e-5 * np.abs(a2).max())
     assert np.any(n2 > 0)
     assert np.array_equal(pm1, pm2)  # a minimum over the same pairs is exact
     # sums over the same pairs in another order: float32 round-off of a few dozen terms

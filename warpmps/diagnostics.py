@@ -64,8 +64,8 @@ class ProbePressure(Diagnostic):
         s = solver.state
         b = solver.buffers
         return Stage("probes", lambda: ops.launch_probe_pressure(m, solver.grid, s.particle_count, self.probe_x, s.dt, b.particle_x_star,
-                                                                 b.particle_p_new, self.probe_sum, self.probe_weight), [probes],
-                     reads=("grid:particle_x_star", "dt", "particle_x_star", "particle_p_new"))
+                                                                 b.particle_p_new, self.probe_sum, self.probe_weight, b.grid_slack_star), [probes],
+                     reads=("grid:particle_x", "grid_slack_star", "dt", "particle_x_star", "particle_p_new"))
 
     def state(self):
         return {"sum": self.probe_sum.numpy(), "weight": self.probe_weight.numpy()}

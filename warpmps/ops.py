@@ -23,9 +23,13 @@ def launch_gather(model, count, order, src, dst):
     _launch(kernel, model.capacity, [count, order, src], [dst], model.device)
 
 
-def launch_probe_pressure(model, grid, count, probe_x, dt, x, p, probe_sum, probe_weight):
+def launch_probe_pressure(model, grid, count, probe_x, dt, x, p, probe_sum, probe_weight, grid_slack=None):
+    """grid_slack: how far x may be from the positions the grid holds (float [1], m; None: 0)."""
+    from .terms.base import zero_slack
+
     _launch(probes.probe_pressure, probe_x.shape[0],
-            [grid.id, count, model.params, probe_x, dt, model.particle_kind, model.particle_diameter, x, p], [probe_sum, probe_weight], model.device)
+            [grid.id, count, model.params, probe_x, dt, model.particle_kind, model.particle_diameter, x, p,
+             grid_slack if grid_slack is not None else zero_slack(model.device)], [probe_sum, probe_weight], model.device)
 
 
 def launch_gauge_volume(model, count, gauge_base, half_width, top, axes, x, gauge_sum):

@@ -33,13 +33,13 @@ EMITTERS = "<emitters>"
 
 STEP = (
     clock.CLOCK,                 # dt from the CFL, sound-speed and viscous limits, on the device
-    grid.GRID_X,                 # hash grid on x(t)                 (with viscosity, the neighbour list or collisions)
+    grid.GRID_X,                 # the step's one hash grid, on x(t)
     neighbors.MOVED,             # lazy rebuilds: is the list due?
     neighbors.BUILD,             # the step's neighbour list on x(t), radius plus skin
     viscosity.TERM,              # nu <lap u> (eq. 3-4)                              (only if nu > 0)
     integration.PREDICTOR,       # u* = u + dt (nu lap u + g),  x* = x + dt u*
     collision.TERM,              # Koshizuka & Oka collision model -> (x*, u*)       (only with collisions; on the grid of x(t))
-    grid.GRID_STAR,              # hash grid on x*
+    grid.SLACK_STAR,             # how far x* is from x(t): the passes on x* query the grid of x(t) widened by it
     neighbors.CHECK,             # the list stays in use on x* only if no particle moved more than half the skin
     number_density.TERM,         # n*(x*) (eq. 8)
     pressure.TERM,               # p = EOS(n*)
@@ -50,6 +50,7 @@ STEP = (
     shifting.TERM,               # particle shifting of x(t+dt)                   (only if term_options asks)
     damping.TERM,                # initial-state velocity relaxation               (only if the scene asks)
     wall_penetration.TERM,       # water particles inside a wall or dummy cell put back on the surface (water and walls)
+    grid.SLACK_NEW,              # how far x(t+dt) is from x(t), for the solid passes   (only with rigid bodies)
     contact.COUNT,               # contact pairs per body                          (only with rigid bodies)
     contact.TERM,                # solid contact between bodies and walls
     friction.TERM,               # eq. 9 friction at those contacts                (only with bodies and mu > 0)

@@ -71,4 +71,4 @@ def finish(inp: Inputs, out: Outputs, s: Mean, i: int):
     out.p[i] = p
 
 
-body_pressure = pair_kernel("body_pressure", Inputs, Outputs, Mean, begin, pair, finish, use_list=False, only=RIGID)
+body_pressure = pair_kernel("body_pressure", Inputs, Outputs, Mean, begin, pair, finish, use_list=False, only=RIGID, slack=True)

@@ -12,7 +12,7 @@ dissipates the energy of close approaches, which explicit pressure alone does no
 
 The partners are found in the hash grid of x(t), the step's first, queried around the predicted
 position with the radius widened by D = max_j |x_pred_j - x_j(t)| (``grid_slack``,
-:func:`displacement_max`): a partner within the radius at the predicted positions was within
+:func:`.neighbors.displacement_max`): a partner within the radius at the predicted positions was within
 radius + D of x_pred_i at x(t). So the step needs no grid of its own on the predicted positions.
 """
 
@@ -109,23 +109,6 @@ def pair(inp: Inputs, s: Sum, i: int, j: int, rij: wp.vec3, r2: float):
 def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
     out.v[i] = s.v + s.dv
     out.x[i] = s.x + inp.dt[0] * s.dv
-
-
-@wp.kernel
-def displacement_max(count: wp.array(dtype=wp.int32), x_from: wp.array(dtype=wp.vec3), x_to: wp.array(dtype=wp.vec3),
-                     out: wp.array(dtype=float)):
-    """out[0] = max(out[0], max_i |x_to_i - x_from_i|) over the active slots (m; out zeroed
-    before); a non-finite distance gives 1e30 (then the widened query visits every cell, and the
-    guard stops the step)."""
-    i = wp.tid()
-    if i >= count[0]:
-        return
-    dx = x_to[i] - x_from[i]
-    d2 = wp.dot(dx, dx)
-    if d2 <= 1.0e30:
-        wp.atomic_max(out, 0, wp.sqrt(d2))
-    else:
-        wp.atomic_max(out, 0, 1.0e30)
 
 
 collision = pair_kernel("collision", Inputs, Outputs, Sum, begin, pair, finish, inactive=passthrough, use_list=False, slack=True)

@@ -108,6 +108,7 @@ class Inputs:
     bodies: BodyArrays
     x: wp.array(dtype=wp.vec3)  # positions (m)
     v: wp.array(dtype=wp.vec3)  # velocities (m/s)
+    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -182,7 +183,7 @@ def count_finish(inp: Inputs, out: CountOutputs, s: Sum, i: int):
         wp.atomic_add(out.body_contacts, s.body, s.count)
 
 
-contact_count = pair_kernel("contact_count", Inputs, CountOutputs, Sum, count_begin, count_pair, count_finish, use_list=False)
+contact_count = pair_kernel("contact_count", Inputs, CountOutputs, Sum, count_begin, count_pair, count_finish, use_list=False, slack=True)
 """N_b += the number of contact pairs (r < d_ij) of each body particle (atomic add)."""
 
 
@@ -232,4 +233,4 @@ def contact_finish(inp: Inputs, out: Outputs, s: Sum, i: int):
     out.a[i] = s.f / s.mass
 
 
-contact = pair_kernel("contact", Inputs, Outputs, Sum, contact_begin, contact_pair_force, contact_finish, use_list=False)
+contact = pair_kernel("contact", Inputs, Outputs, Sum, contact_begin, contact_pair_force, contact_finish, use_list=False, slack=True)

@@ -59,4 +59,4 @@ def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
     out.a[i] = s.f / s.mass
 
 
-friction = pair_kernel("friction", Inputs, Outputs, Sum, begin, pair, finish, use_list=False)
+friction = pair_kernel("friction", Inputs, Outputs, Sum, begin, pair, finish, use_list=False, slack=True)

@@ -180,3 +180,20 @@ def check_neighbor_list(
         nbr.stale[0] = 1
         if invalidate != 0:
             nbr.ok[0] = 0
+
+
+@wp.kernel
+def displacement_max(count: wp.array(dtype=wp.int32), x_from: wp.array(dtype=wp.vec3), x_to: wp.array(dtype=wp.vec3),
+                     out: wp.array(dtype=float)):
+    """out[0] = max(out[0], max_i |x_to_i - x_from_i|) over the active slots (m; out zeroed
+    before); a non-finite distance gives 1e30 (then the widened query visits every cell, and the
+    guard stops the step)."""
+    i = wp.tid()
+    if i >= count[0]:
+        return
+    dx = x_to[i] - x_from[i]
+    d2 = wp.dot(dx, dx)
+    if d2 <= 1.0e30:
+        wp.atomic_max(out, 0, wp.sqrt(d2))
+    else:
+        wp.atomic_max(out, 0, 1.0e30)

@@ -21,6 +21,7 @@ class Inputs:
     params: MPSParams
     props: Particles
     x: wp.array(dtype=wp.vec3)  # positions (m)
+    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -75,4 +76,4 @@ def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
     out.n[i] = s.n / (2.0 * s.volume)
 
 
-number_density = pair_kernel("number_density", Inputs, Outputs, Sum, begin, pair, finish)
+number_density = pair_kernel("number_density", Inputs, Outputs, Sum, begin, pair, finish, slack=True)

@@ -37,6 +37,7 @@ class Inputs:
     v: wp.array(dtype=wp.vec3)  # velocities (m/s)
     p: wp.array(dtype=float)  # pressure (Pa)
     p_hat: wp.array(dtype=float)  # local minimum pressure (Pa), read in mode 0 only
+    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -109,4 +110,4 @@ def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
     out.a[i] = -g / inp.props.density[i]
 
 
-pressure_gradient = pair_kernel("pressure_gradient", Inputs, Outputs, Sum, begin, pair, finish)
+pressure_gradient = pair_kernel("pressure_gradient", Inputs, Outputs, Sum, begin, pair, finish, slack=True)

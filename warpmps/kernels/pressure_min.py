@@ -20,6 +20,7 @@ class Inputs:
     props: Particles
     x: wp.array(dtype=wp.vec3)  # positions (m)
     p: wp.array(dtype=float)  # pressure (Pa)
+    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -69,4 +70,4 @@ def finish(inp: Inputs, out: Outputs, s: Min, i: int):
     out.p_hat[i] = s.p
 
 
-pressure_min = pair_kernel("pressure_min", Inputs, Outputs, Min, begin, pair, finish)
+pressure_min = pair_kernel("pressure_min", Inputs, Outputs, Min, begin, pair, finish, slack=True)

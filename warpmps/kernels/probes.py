@@ -22,6 +22,7 @@ def probe_pressure(
     particle_diameter: wp.array(dtype=float),
     particle_x: wp.array(dtype=wp.vec3),
     particle_p: wp.array(dtype=float),
+    grid_slack: wp.array(dtype=float),
     probe_sum: wp.array(dtype=float),
     probe_weight: wp.array(dtype=float),
 ):
@@ -33,7 +34,7 @@ def probe_pressure(
     xk = probe_x[k]
     sw = float(0.0)
     sp = float(0.0)
-    for j in wp.hash_grid_query(grid, xk, params.query_radius):
+    for j in wp.hash_grid_query(grid, xk, params.query_radius + grid_slack[0]):
         if j >= count[0] or particle_kind[j] != FLUID:
             continue
         w = weight(wp.length(particle_x[j] - xk), params.re_ratio * particle_diameter[j])

@@ -26,6 +26,7 @@ class Inputs:
     props: Particles
     x: wp.array(dtype=wp.vec3)  # x* (m)
     n: wp.array(dtype=float)  # n* (dimensionless)
+    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -73,4 +74,4 @@ def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
     out.x_new[i] = out.x_new[i] - (inp.coefficient * d * d * inp.params.dim / inp.params.n0) * s.g
 
 
-shifting = pair_kernel("shifting", Inputs, Outputs, Sum, begin, pair, finish)
+shifting = pair_kernel("shifting", Inputs, Outputs, Sum, begin, pair, finish, slack=True)

@@ -52,12 +52,30 @@ def struct(cls, **values):
     return s
 
 
+_ZERO_SLACK = {}
+
+
+def zero_slack(device):
+    """A float [1] array holding 0: the grid slack of a pass whose grid was built on its own
+    positions (one per device, made on first use, outside a step)."""
+    key = str(device)
+    if key not in _ZERO_SLACK:
+        import warp as wp
+
+        _ZERO_SLACK[key] = wp.zeros(1, dtype=float, device=device)
+    return _ZERO_SLACK[key]
+
+
 def launch_pairs(model, kernel, grid, nbr, outputs, **inputs):
     """Launches a pair pass (a kernel of :func:`..kernels.pair_loop.pair_kernel`) over the model's
     capacity on its device: ``inp`` holds the given fields, with ``params`` (the model's MPSParams
     unless given) and ``props`` (the particle record) filled in; ``outputs`` are the fields of
-    ``out``. nbr: the step's neighbour list, or None for the hash grid alone."""
+    ``out``. nbr: the step's neighbour list, or None for the hash grid alone. A pass with a
+    ``grid_slack`` input (pair_kernel(slack=True)) that is not given one reads 0: the grid was
+    built on the positions it sums over."""
     inputs.setdefault("params", model.params)
+    if "grid_slack" in kernel.pair_inputs.vars and inputs.get("grid_slack") is None:
+        inputs["grid_slack"] = zero_slack(model.device)
     inp = struct(kernel.pair_inputs, props=model.particles, **inputs)
     launch(kernel, model.capacity, [grid.id, model.nbr(nbr), inp], [struct(kernel.pair_outputs, **outputs)], model.device)
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..buffers import Buffer
-from ..kernels import collision
+from ..kernels import collision, neighbors
 from ..launch import launch
 from .base import Term, launch_pairs
 
@@ -20,7 +20,7 @@ def launch_collision(model, grid, count, alpha, restitution, dt, x, v, x_out, v_
         grid_slack = wp.zeros(1, dtype=float, device=model.device)
     grid_slack.zero_()
     if x_grid is not None:
-        launch(collision.displacement_max, model.capacity, [count, x_grid, x], [grid_slack], model.device)
+        launch(neighbors.displacement_max, model.capacity, [count, x_grid, x], [grid_slack], model.device)
     launch_pairs(model, collision.collision, grid, None, dict(x=x_out, v=v_out), count=count, alpha=float(alpha), restitution=float(restitution),
                  dt=dt, x=x, v=v, grid_slack=grid_slack)
 

@@ -18,7 +18,7 @@ def contact_params(model, cfg):
     cp.area_factor = cfg.friction_gamma * math.pi
     cp.damping_ratio = cfg.contact_damping
     cp.mu = cfg.friction_mu
-    cp.query_radius = 1.1 * model.d_max  # contact distances are at most d_max; 10 % slack for x_new vs the grid's x*
+    cp.query_radius = 1.1 * model.d_max  # contact distances are at most d_max (10 % over it; the grid slack covers the move from x(t))
     return cp
 
 
@@ -28,45 +28,47 @@ def body_arrays(model, body_q, body_contacts):
                   body_inv_inertia=model.body_inv_inertia, body_contacts=body_contacts)
 
 
-def contact_fields(model, count, contact_params, bodies, x, v=None, dt=None):
+def contact_fields(model, count, contact_params, bodies, x, v=None, dt=None, grid_slack=None):
     """The fields of the contact-count, contact and friction kernels' Inputs, but the particle
     record (v, read by contact and friction, defaults to x; dt, read by friction, to a zero step:
     which allocates, outside a step)."""
     if dt is None:
         dt = wp.zeros(2, dtype=float, device=model.device)
-    return dict(count=count, params=contact_params, dt=dt, bodies=bodies, x=x, v=v if v is not None else x)
+    return dict(count=count, params=contact_params, dt=dt, bodies=bodies, x=x, v=v if v is not None else x, grid_slack=grid_slack)
 
 
-def launch_contact_count(model, grid, count, contact_params, x, body_contacts, bodies=None, dt=None):
+def launch_contact_count(model, grid, count, contact_params, x, body_contacts, bodies=None, dt=None, grid_slack=None):
     """N_b of each body into body_contacts (zeroed first). bodies (BodyArrays, not read) and dt
     (not read) are allocated when not given."""
     body_contacts.zero_()
     if bodies is None:
         bodies = body_arrays(model, wp.zeros(1, dtype=wp.transform, device=model.device), body_contacts)
-    launch_pairs(model, contact.contact_count, grid, None, dict(body_contacts=body_contacts), **contact_fields(model, count, contact_params, bodies, x, dt=dt))
+    launch_pairs(model, contact.contact_count, grid, None, dict(body_contacts=body_contacts), **contact_fields(model, count, contact_params, bodies, x, dt=dt,
+                                                                                                         grid_slack=grid_slack))
 
 
-def launch_contact(model, grid, count, contact_params, bodies, x, v, a_out, dt=None):
-    launch_pairs(model, contact.contact, grid, None, dict(a=a_out), **contact_fields(model, count, contact_params, bodies, x, v, dt))
+def launch_contact(model, grid, count, contact_params, bodies, x, v, a_out, dt=None, grid_slack=None):
+    launch_pairs(model, contact.contact, grid, None, dict(a=a_out), **contact_fields(model, count, contact_params, bodies, x, v, dt, grid_slack))
 
 
 def _count(solver):
     m, s, b = solver.model, solver.state, solver.buffers
     return lambda: launch_contact_count(m, solver.grid, s.particle_count, solver.contact_params, b.particle_x_new, b.body_contacts,
-                                        solver.body_arrays, s.dt)
+                                        solver.body_arrays, s.dt, b.grid_slack_new)
 
 
 def _contact(solver):
     m, s, b = solver.model, solver.state, solver.buffers
     return lambda: launch_contact(m, solver.grid, s.particle_count, solver.contact_params, solver.body_arrays, b.particle_x_new,
-                                  b.particle_v_new, b.particle_a_contact, s.dt)
+                                  b.particle_v_new, b.particle_a_contact, s.dt, b.grid_slack_new)
 
 
 def has_bodies(solver):
     return bool(solver.model.body_count)
 
 
-COUNT = Term("contact_count", has_bodies, _count, reads=("grid:particle_x_star", "particle_x_new"), writes=("body_contacts",), modules=(contact,))
-"""(The grid is x*'s: the contact query radius has 10 % slack for the move from x* to x(t+dt).)"""
-TERM = Term("contact", has_bodies, _contact, reads=("grid:particle_x_star", "particle_x_new", "particle_v_new", "body_q", "body_contacts"),
+COUNT = Term("contact_count", has_bodies, _count, reads=("grid:particle_x", "grid_slack_new", "particle_x_new"), writes=("body_contacts",),
+             modules=(contact,))
+"""(The grid is x(t)'s, queried around x(t + dt) widened by grid_slack_new: terms/grid.py.)"""
+TERM = Term("contact", has_bodies, _contact, reads=("grid:particle_x", "grid_slack_new", "particle_x_new", "particle_v_new", "body_q", "body_contacts"),
             writes=("particle_a_contact",), modules=(contact,))

@@ -25,16 +25,18 @@ class ShiftingOptions:
         check_range("term_options['shifting']['coefficient']", self.coefficient, 0.0, 0.5)
 
 
-def launch_shifting(model, grid, count, coefficient, x_star, n_star, x_new, nbr=None):
-    launch_pairs(model, shifting.shifting, grid, nbr, dict(x_new=x_new), count=count, coefficient=float(coefficient), x=x_star, n=n_star)
+def launch_shifting(model, grid, count, coefficient, x_star, n_star, x_new, nbr=None, grid_slack=None):
+    launch_pairs(model, shifting.shifting, grid, nbr, dict(x_new=x_new), count=count, coefficient=float(coefficient), x=x_star, n=n_star,
+                 grid_slack=grid_slack)
 
 
 def _make(solver):
     m, s, b = solver.model, solver.state, solver.buffers
     c = solver.term_options["shifting"].coefficient
-    return lambda: launch_shifting(m, solver.grid, s.particle_count, c, b.particle_x_star, b.particle_n_new, b.particle_x_new, solver.neighbors)
+    return lambda: launch_shifting(m, solver.grid, s.particle_count, c, b.particle_x_star, b.particle_n_new, b.particle_x_new, solver.neighbors,
+                                   b.grid_slack_star)
 
 
 TERM = Term("shifting", lambda s: s.term_options["shifting"].coefficient > 0.0, _make,
-            reads=lambda s: with_list(s, "grid:particle_x_star", "particle_x_star", "particle_n_new", "particle_x_new"),
+            reads=lambda s: with_list(s, "grid:particle_x", "grid_slack_star", "particle_x_star", "particle_n_new", "particle_x_new"),
             writes=("particle_x_new",), modules=(shifting,), options=ShiftingOptions)

@@ -34,5 +34,5 @@ def _make(solver):
                                            solver.neighbors)
 
 
-TERM = Term("wall_penetration", _needed, _make, reads=lambda s: with_list(s, "grid:particle_x_star", "particle_x_star", "particle_x_new", "particle_v_new"),
+TERM = Term("wall_penetration", _needed, _make, reads=lambda s: with_list(s, "grid:particle_x", "particle_x_star", "particle_x_new", "particle_v_new"),
             writes=("particle_x_new", "particle_v_new", "counters"), modules=(wall_penetration,))
