@@ -286,9 +286,9 @@ class SolverConfig:
             the pressure gradient; with 0 every pass queries the hash grid. A particle with more
             neighbours than this is handled by the grid: the size changes speed, not the pairs.
         neighbor_skin: the neighbour list's skin, a fraction of the largest particle diameter.
-            The list holds pairs within the largest influence radius plus the skin, and stays in
-            use on x* while no particle has moved more than half the skin (else the passes query
-            the grid on x* for that step).
+            The list holds pairs within the largest influence radius plus the skin; on x* a
+            particle keeps using it while its own move plus the largest move is within the skin
+            (else that particle's passes query the hash grid).
         neighbor_rebuild: when the neighbour list is rebuilt: every step, or once particles moved.
             With ``"every_step"`` the list is built on every step's x(t); with ``"when_moved"`` it
             is kept until a particle has moved more than half the skin from where it was built, or
