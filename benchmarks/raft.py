@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import warpmps
+from throughput import stage_times  # benchmarks/throughput.py: each stage launched alone, synchronised
 from warpmps.bodies import LogParams, log_params_of, log_shape
 from warpmps.config import check_range
 
@@ -117,21 +118,6 @@ class Raft(warpmps.Scene):
         b.build_solids()
         b.remove_fluid_near(np.concatenate([shape.points + o for o in origins]), 0.9 * d)
         b.attrs.update({"logs": p.logs, "log_particles": len(shape.kinds), "tank_length": length, "deck_x": deck_x})
-
-
-def stage_times(sim, reps):
-    import warp as wp
-
-    out = {}
-    for st in sim.solver.stage_list:
-        st.run()
-        wp.synchronize_device(sim.device)
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            st.run()
-        wp.synchronize_device(sim.device)
-        out[st.name] = 1e3 * (time.perf_counter() - t0) / reps
-    return out
 
 
 def measure(device, steps, reps, **params):

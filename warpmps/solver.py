@@ -40,7 +40,7 @@ STEP = (
     integration.PREDICTOR,       # u* = u + dt (nu lap u + g),  x* = x + dt u*
     collision.TERM,              # Koshizuka & Oka collision model -> (x*, u*)       (only with collisions; on the grid of x(t))
     grid.SLACK_STAR,             # how far x* is from x(t): the passes on x* query the grid of x(t) widened by it
-    neighbors.CHECK,             # the list stays in use on x* only if no particle moved more than half the skin
+    neighbors.CHECK,             # on x*: the list holds for every particle (largest move <= half the skin), else each tests itself
     number_density.TERM,         # n*(x*) (eq. 8)
     pressure.TERM,               # p = EOS(n*)
     body_pressure.TERM,          # body particles take the water's pressure        (only with bodies and water)

@@ -11,7 +11,7 @@ moves with the change: x*_i <- x*_i + dt (u_i' - u_i). This stops particles from
 dissipates the energy of close approaches, which explicit pressure alone does not.
 
 The partners are found in the hash grid of x(t), the step's first, queried around the predicted
-position with the radius widened by D = max_j |x_pred_j - x_j(t)| (``grid_slack``,
+position with the radius widened by D = max_j |x_pred_j - x_j(t)| (``grid_slack``, the term's ``grid_slack_pred``;
 :func:`.neighbors.displacement_max`): a partner within the radius at the predicted positions was within
 radius + D of x_pred_i at x(t). So the step needs no grid of its own on the predicted positions.
 """
