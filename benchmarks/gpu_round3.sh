@@ -6,6 +6,7 @@
 #   PHASE=tests the CUDA variants of the test suite, the CPU/CUDA agreement record, cold start
 #   PHASE=ens   issue 21: members one after another against worker processes on one GPU
 #   PHASE=batch issue 21: MEMBERS (32) members of CASE (bridge) batched against ALONE (1) of them alone, DURATION (10) s
+#   PHASE=raft  issue 22: 2,000 logs against 28 big ones, one address a body (R = 1) against the partial sums
 #   PHASE=peer  issue 22: PySPH's OpenCL backend against warpmps at the block's sizes (carry .peer too)
 # Each command has its own timeout, so that a phase cut short keeps what it measured.
 set -u
@@ -48,6 +49,11 @@ case ${PHASE:-a18} in
     timeout ${T_BATCH:-560} python3 benchmarks/batch_gpu.py --case ${CASE:-bridge} --members ${MEMBERS:-32} --duration ${DURATION:-10} \
       --alone ${ALONE:-1} --json "$OUT/batch_${MEMBERS:-32}.json" > "$OUT/batch_${MEMBERS:-32}.log" 2>&1
     echo "batch rc=$?" >> "$OUT/runs.txt"
+    ;;
+  raft)
+    timeout ${T_RAFT:-560} python3 benchmarks/raft.py --device cuda --logs 2000 --compare 28 --replicas 1,auto --steps 100 \
+      --json "$OUT/raft.json" > "$OUT/raft.log" 2>&1
+    echo "raft rc=$?" >> "$OUT/runs.txt"
     ;;
   ens)
     timeout 560 python3 benchmarks/ensemble_gpu.py --case bridge --members 4 --duration 5 --workers 2,4 --out "$OUT/ens" > "$OUT/ens.log" 2>&1

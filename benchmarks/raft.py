@@ -18,7 +18,9 @@ share of the sum of stage times (contact_count, contact, friction, rigid_sum, ri
 rigid_scatter, body_pressure), particle counts and memory. ``--compare K`` runs the same tank and water
 with K logs in one layer, scaled up by (N / K)^(1/3) in every length (so the log particles are about as many,
 in K bodies): if the per-body reductions (atomic adds into one body's sums) serialised, the few
-big bodies' ``rigid_sum`` would cost much more than the many small bodies'.
+big bodies' ``rigid_sum`` would cost much more than the many small bodies'. ``--replicas 1,auto``
+runs each case with one address per body (R = 1, the code before) and with the partial sums
+Model.body_sum_replicas chooses, in the same process.
 """
 
 from __future__ import annotations
@@ -120,11 +122,21 @@ class Raft(warpmps.Scene):
         b.attrs.update({"logs": p.logs, "log_particles": len(shape.kinds), "tank_length": length, "deck_x": deck_x})
 
 
-def measure(device, steps, reps, **params):
+def measure(device, steps, reps, replicas="auto", **params):
+    """One run; replicas: "auto" (Model.body_sum_replicas) or R, the partial sums per body forced
+    (R = 1: every particle of a body adds into one address, the code before issue 22's change)."""
     import warp as wp
 
+    import warpmps.model as model_module
+
+    chosen = model_module.body_sum_replicas
+    if replicas != "auto":
+        model_module.body_sum_replicas = lambda n, cuda: int(replicas)
     t0 = time.perf_counter()
-    sim = warpmps.Simulation(Raft(), device=device, **params)
+    try:
+        sim = warpmps.Simulation(Raft(), device=device, **params)
+    finally:
+        model_module.body_sum_replicas = chosen
     build_s = time.perf_counter() - t0
     dev = sim.device
     sim.solver.buffers.time_end.fill_(1e9)
@@ -143,6 +155,7 @@ def measure(device, steps, reps, **params):
            "card": dev.name if dev.is_cuda else "cpu", "warp": wp.config.version, "steps": steps, "ms_per_step": 1e3 * el / steps,
            "particle_steps_per_s": sim.particle_count * steps / el, "stage_ms": st, "rigid_stage_ms": rigid,
            "rigid_share_of_stage_sum": rigid / total if total else None, "build_s": build_s, "params": {k: v for k, v in params.items()},
+           "body_particle_max": sim.model.body_particle_max, "body_sum_replicas": sim.model.body_sum_replicas, "replicas_asked": replicas,
            "tank_length": float(sim.attrs["tank_length"]), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     if dev.is_cuda and wp.is_mempool_enabled(dev):
         row["gpu_mem_bytes"] = wp.get_mempool_used_mem_current(dev)
@@ -160,8 +173,11 @@ def main():
     ap.add_argument("--d0", type=float, default=0.1)
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--reps", type=int, default=10)
+    ap.add_argument("--replicas", default="auto",
+                    help="comma-separated: 'auto' and/or R, the per-body partial sums (1: one address a body, as before); each run for each")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
+    choices = [c if c == "auto" else int(c) for c in args.replicas.split(",")]
     runs = [dict(logs=args.logs, layers=args.layers, width=args.width, depth=args.depth, d0=args.d0)]
     if args.compare:
         f = (args.logs / args.compare) ** (1.0 / 3.0)
@@ -172,12 +188,13 @@ def main():
     for k, params in enumerate(runs):
         if k:  # the comparison in the same tank (the same water)
             params["length"] = rows[0]["tank_length"]
-        row = measure(args.device, args.steps, args.reps, **params)
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-        if args.json:
-            with open(args.json, "w") as fh:
-                json.dump(rows, fh, indent=1)
+        for rep in choices:
+            row = measure(args.device, args.steps, args.reps, replicas=rep, **params)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            if args.json:
+                with open(args.json, "w") as fh:
+                    json.dump(rows, fh, indent=1)
 
 
 if __name__ == "__main__":

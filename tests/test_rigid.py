@@ -139,6 +139,78 @@ def test_rigid_sum(device):
         np.testing.assert_allclose(L_k + wL[k], (mk[:, None] * np.cross(r, u[sel])).sum(0), rtol=0, atol=1e-5 * sL[k])
 
 
+REPLICAS = 4  # partial sums per body, as Model.body_sum_replicas gives a big body on CUDA
+
+
+def test_rigid_sum_replicas(device):
+    """With R partial sums per body (arrays of K R), body k's copy c holds the reference sums over its
+    particles in slots i = c mod R (each against the float64 reference, RTOL_SUM of the whole body's
+    scale: every copy sums a subset of the same terms), and rigid_update adds the copies up: it gives
+    the update of the summed arrays (RTOL_POINT, module doc)."""
+    sc = rigid_scene(device, seed=1)
+    rng = np.random.default_rng(2)
+    dt = 0.02
+    v, a_c, a_f = particle_inputs(sc, rng)
+    m, s = sc.model, sc.state
+    K = m.body_count
+    M = wp.full(K * REPLICAS, SENTINEL, dtype=float, device=device)
+    P = vec3(np.full((K * REPLICAS, 3), SENTINEL), device)
+    L = vec3(np.full((K * REPLICAS, 3), SENTINEL), device)
+    dtw = wp.array([dt, dt], dtype=float, device=device)
+    terms.launch_rigid_sum(m, s.particle_count, dtw, s.body_q, s.body_v, s.body_w, vec3(v, device), vec3(a_c, device),
+                           vec3(a_f, device), M, P, L)
+    q, U, W, Lb = body_arrays(sc)
+    mass = ref.masses(m.particle_diameter.numpy(), m.particle_density.numpy())
+    body = m.particle_body.numpy()
+    whole = ref.rigid_sum(body, mass, m.particle_rest.numpy(), q, U, W, v, a_c, a_f, dt=float(np.float32(dt)), count=sc.n, body_count=K)
+    gM, gP, gL = (a.numpy().reshape((K, REPLICAS) + a.numpy().shape[1:]) for a in (M, P, L))
+    for c in range(REPLICAS):
+        part = np.where(np.arange(len(body)) % REPLICAS == c, body, -1)
+        wM, wP, wL = ref.rigid_sum(part, mass, m.particle_rest.numpy(), q, U, W, v, a_c, a_f, dt=float(np.float32(dt)), count=sc.n,
+                                   body_count=K)[:3]
+        assert_close(gM[:, c], wM, whole[3], RTOL_SUM, f"rigid_sum mass, copy {c}")
+        assert_close(gP[:, c], wP, whole[4], RTOL_SUM, f"rigid_sum momentum change, copy {c}")
+        assert_close(gL[:, c], wL, whole[5], RTOL_SUM, f"rigid_sum angular momentum change, copy {c}")
+    assert np.count_nonzero(gM[sc.line] > 0) > 1  # the body's adds went to more than one copy
+    # rigid_update on the copies equals rigid_update on their sums
+    Lb[sc.line] += 0.01
+    base = dict(q=f32(q), U=f32(U), W=f32(W), L=f32(Lb))
+    got = run_update_arrays(sc, device, dt, base, M, P, L)
+    summed = run_update_arrays(sc, device, dt, base, *(wp.array(a.sum(1).astype(np.float32), dtype=t, device=device)
+                                                       for a, t in ((gM, float), (gP, wp.vec3), (gL, wp.vec3))))
+    q2, U2, W2, L2, scl = ref.rigid_update(dt=float(np.float32(dt)), inv_inertia=m.body_inv_inertia.numpy().astype(np.float64),
+                                           body_q=base["q"], body_v=base["U"], body_w=base["W"], body_L=base["L"],
+                                           mass=gM.sum(1), dP=gP.sum(1), dL=gL.sum(1))
+    for name, k, sc_key in (("centre of mass", 0, "x"), ("velocity", 1, "U"), ("angular velocity", 2, "w"), ("angular momentum", 3, "L")):
+        a, b = (got[0][:, :3], summed[0][:, :3]) if k == 0 else (got[k], summed[k])
+        assert_close(a, b, scl[sc_key], RTOL_POINT, f"rigid_update of {REPLICAS} copies, {name}")
+    assert_close(got[0][:, 3:], summed[0][:, 3:], scl["q"], RTOL_POINT, f"rigid_update of {REPLICAS} copies, quaternion")
+    assert_close(got[1], U2, scl["U"], RTOL_POINT, "rigid_update of the copies against the reference, velocity")
+
+
+def run_update_arrays(sc, device, dt, base, M, P, L):
+    """rigid_update from the body arrays in base and the sum arrays M, P, L as given (any R)."""
+    K = sc.model.body_count
+    q_new = wp.array(np.full((K, 7), SENTINEL, np.float32), dtype=wp.transform, device=device)
+    U_new, W_new, L_new = (vec3(np.full((K, 3), SENTINEL), device) for _ in range(3))
+    terms.launch_rigid_update(sc.model, wp.array([dt, dt], dtype=float, device=device),
+                              wp.array(base["q"], dtype=wp.transform, device=device), vec3(base["U"], device), vec3(base["W"], device),
+                              vec3(base["L"], device), M, P, L, q_new, U_new, W_new, L_new)
+    return [a.numpy().astype(np.float64) for a in (q_new, U_new, W_new, L_new)]
+
+
+def test_body_sum_replicas_choice():
+    """Model.body_sum_replicas: 1 on the CPU whatever the body; on CUDA the power of two that brings a
+    copy's share to at most BODY_SUM_SHARE particles, capped at BODY_SUM_REPLICAS_MAX."""
+    from warpmps.model import BODY_SUM_REPLICAS_MAX, BODY_SUM_SHARE, body_sum_replicas
+
+    assert body_sum_replicas(10 ** 6, cuda=False) == 1
+    assert body_sum_replicas(0, cuda=True) == 1 and body_sum_replicas(BODY_SUM_SHARE, cuda=True) == 1
+    assert body_sum_replicas(BODY_SUM_SHARE + 1, cuda=True) == 2
+    assert body_sum_replicas(19_000, cuda=True) == BODY_SUM_REPLICAS_MAX  # 19,000 / 256 = 74 -> capped
+    assert body_sum_replicas(5_000, cuda=True) == 32  # 5,000 / 32 = 156 <= 256 < 5,000 / 16
+
+
 def update_inputs(sc, device, dt, rng):
     """rigid_sum outputs (from the kernel) plus the state's body arrays; the line's L gets a component along
     its axis, which its pseudo-inverse inertia must ignore."""

@@ -202,7 +202,9 @@ class Batch:
                            capacity=capacity, d0=first.model.d0, solver=bcfg, sound_speed=first.model.sound_speed,
                            domain_lo=tuple(first.model.domain_lo), domain_hi=tuple(first.model.domain_hi), rest=cat["rest"],
                            body_mass=np.concatenate(body_mass) if bodies else None,
-                           body_inv_inertia=np.concatenate(body_inv) if bodies else None, ids=cat["id"], member=cat["member"], layout=layout)
+                           body_inv_inertia=np.concatenate(body_inv) if bodies else None,
+                           body_particles=np.concatenate([s.model.body_particles for s in sims]) if bodies else None,
+                           ids=cat["id"], member=cat["member"], layout=layout)
         self.model.body_density = np.concatenate([getattr(s.model, "body_density", np.zeros(0)) for s in sims])  # kg/m^3 (the contact check)
         n_all = len(cat["kind"])
         self.model.particle_volume.assign(wp.array(np.pad(cat["volume"], (0, capacity - n_all)), dtype=float, device=dev))

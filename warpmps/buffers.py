@@ -23,7 +23,8 @@ import warp as wp
 
 @dataclass(frozen=True)
 class Buffer:
-    """One step buffer: ``size`` "particles" (the capacity), "bodies" (max(K, 1)), ("members", k)
+    """One step buffer: ``size`` "particles" (the capacity), "bodies" (max(K, 1)), "body_sums"
+    (max(K, 1) R, R = Model.body_sum_replicas), ("members", k)
     (k per member of a batch) or a fixed length; ``fill`` its initial value (or a tuple: one per element); ``carried`` True for a buffer whose value holds from one
     step to the next (it counts as written at the start of a step)."""
 
@@ -43,6 +44,11 @@ def _b(name, dtype, meaning):
     return _p(name, dtype, meaning, "bodies")
 
 
+def _s(name, dtype, meaning):
+    """A per-body sum in R copies a body (Model.body_sum_replicas): body k's copies at k R .. k R + R - 1."""
+    return _p(name, dtype, meaning, "body_sums")
+
+
 CATALOGUE = {b.name: b for b in (
     _p("particle_a_visc", wp.vec3, "viscous acceleration nu <lap u> on x(t) (m/s^2)"),
     _p("particle_x_pred", wp.vec3, "the predictor's positions x + dt u*, before collisions (m; only with collisions)"),
@@ -58,9 +64,9 @@ CATALOGUE = {b.name: b for b in (
     _p("particle_a_contact", wp.vec3, "solid contact acceleration of body particles (m/s^2)"),
     _p("particle_a_friction", wp.vec3, "friction acceleration of body particles (m/s^2)"),
     _b("body_contacts", wp.int32, "contact pairs of each body this step"),
-    _b("body_mass_sum", float, "mass of each body's active particles (kg)"),
-    _b("body_momentum", wp.vec3, "change of each body's momentum from its particles (kg m/s)"),
-    _b("body_angular_momentum", wp.vec3, "change of each body's angular momentum (kg m^2/s)"),
+    _s("body_mass_sum", float, "mass of each body's active particles (kg; R partial sums per body)"),
+    _s("body_momentum", wp.vec3, "change of each body's momentum from its particles (kg m/s; R partial sums per body)"),
+    _s("body_angular_momentum", wp.vec3, "change of each body's angular momentum (kg m^2/s; R partial sums per body)"),
     _b("body_q_new", wp.transform, "body poses at t + dt (m, quaternion), committed to body_q"),
     _b("body_v_new", wp.vec3, "body velocities at t + dt (m/s), committed to body_v"),
     _b("body_w_new", wp.vec3, "body angular velocities at t + dt (rad/s), committed to body_w"),
@@ -81,13 +87,13 @@ class StepBuffers:
     """The allocated step buffers, as attributes (``buffers.particle_x_star``): only those the
     step's terms declare. ``names`` lists them; ``describe()`` gives each one's meaning."""
 
-    def __init__(self, specs, capacity, body_slots, device, members=1):
+    def __init__(self, specs, capacity, body_slots, device, members=1, body_sum_replicas=1):
         self._specs = dict(specs)
         for b in self._specs.values():
             if isinstance(b.size, tuple):  # ("members", k): k per member of a batch
                 n = b.size[1] * members
             else:
-                n = {"particles": capacity, "bodies": body_slots}.get(b.size, b.size)
+                n = {"particles": capacity, "bodies": body_slots, "body_sums": body_slots * body_sum_replicas}.get(b.size, b.size)
             if isinstance(b.fill, tuple):  # one value per element (per member's block)
                 arr = wp.array(np.tile(np.asarray(b.fill), int(n) // len(b.fill)), dtype=b.dtype, device=device)
             elif b.fill == 0.0:

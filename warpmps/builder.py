@@ -185,7 +185,7 @@ class SceneBuilder:
             self._rest[-1] = rest[sel]
         self.bodies.append({"mass": mass, "inv_inertia": inv_inertia, "q": np.concatenate([com_world, q]), "v": vel,
                             "w": omega, "L": rot @ inertia @ rot.T @ omega,
-                            "name": name, "volume": float(np.sum(shape.diameters**3))})
+                            "name": name, "volume": float(np.sum(shape.diameters**3)), "particles": len(shape.points)})
         return k
 
     def _check_lattice(self, counts, what):
@@ -470,6 +470,7 @@ class SceneBuilder:
             rest=np.concatenate(self._rest),
             body_mass=[b["mass"] for b in self.bodies] or None,
             body_inv_inertia=[b["inv_inertia"] for b in self.bodies] or None,
+            body_particles=[b["particles"] for b in self.bodies] or None,
         )
         model.body_density = np.array([bd["mass"] / bd["volume"] for bd in self.bodies], np.float64)  # kg/m^3, incl. bodies released later
         state = State(model, x, np.concatenate(self._v), body_q=[b["q"] for b in self.bodies] or None,

@@ -116,7 +116,7 @@ class LogFeeder:
         for k, name in enumerate(self.names):
             builder.bodies.append({"mass": mass, "inv_inertia": inv_inertia, "q": self.release_q[k].astype(np.float64),
                                    "v": self.release_v[k].astype(np.float64), "w": np.zeros(3), "L": np.zeros(3), "name": name,
-                                   "volume": volume})
+                                   "volume": volume, "particles": len(self.kinds)})
         if builder.body_shapes is None:
             builder.body_shapes = [(self.rest.astype(np.float64), self.diameters.astype(np.float64))] * len(self.names)
 

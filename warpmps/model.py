@@ -48,6 +48,26 @@ def weight_np(r, re):
     return out
 
 
+BODY_SUM_SHARE = 256
+"""Particles of one body per copy of its sums that ``rigid_sum`` aims at on CUDA."""
+BODY_SUM_REPLICAS_MAX = 64
+
+
+def body_sum_replicas(body_particle_max: int, cuda: bool) -> int:
+    """R, the copies of each body's sums that ``rigid_sum`` spreads its atomic adds over (particle
+    slot i adds into copy i mod R; ``rigid_update`` adds the R copies up). On CUDA every add to one
+    address is serialised by the memory system, so a body of N particles costs about 7 N adds in a
+    row; R = the power of two nearest above N / BODY_SUM_SHARE (at most BODY_SUM_REPLICAS_MAX)
+    keeps that at a few hundred per address. On the CPU a kernel runs on one thread, there is no
+    contention, and R = 1 keeps the summation order (and the step hashes) of a plain sum."""
+    if not cuda or body_particle_max <= BODY_SUM_SHARE:
+        return 1
+    r = 1
+    while r * BODY_SUM_SHARE < body_particle_max and r < BODY_SUM_REPLICAS_MAX:
+        r *= 2
+    return r
+
+
 def lattice_constants(re_ratio: float, re_lap_ratio: float, dim: int = 3):
     """n0 and the Laplacian normalisation of an interior particle of the ideal cubic lattice.
 
@@ -84,14 +104,17 @@ class Model:
             the hash grid (one member: no offset).
         body_count: number of rigid bodies; body_mass (numpy [K], kg); body_inv_inertia
             (mat33 [max(K, 1)], 1/(kg m^2)): pseudo-inverse of the inertia tensor about the centre of
-            mass, in the body frame.
+            mass, in the body frame. body_particles (numpy [K]): particles of each body once placed
+            (given by the builder, which knows the bodies a feeder releases later; else counted from
+            ``body``); body_particle_max: the largest;
+            body_sum_replicas: copies of the per-body sums (:func:`body_sum_replicas`).
         n0, lap_norm: ideal-lattice constants (dimensionless).
         d0 (m): reference diameter; params: the MPSParams struct passed to kernels.
         domain_lo, domain_hi (m): guard box.
     """
 
     def __init__(self, *, device, kind, diameter, density, body, capacity, d0, solver, sound_speed, domain_lo, domain_hi,
-                 rest=None, body_mass=None, body_inv_inertia=None, ids=None, member=None, layout=None):
+                 rest=None, body_mass=None, body_inv_inertia=None, body_particles=None, ids=None, member=None, layout=None):
         self.device = wp.get_device(device)
         n = len(kind)
         if capacity < n:
@@ -134,6 +157,12 @@ class Model:
             bm[: self.body_count] = body_mass
             bi[: self.body_count] = np.asarray(body_inv_inertia, np.float64).reshape(-1, 3, 3)
         self.body_mass = bm[: self.body_count].copy()
+        if body_particles is None:  # counted from the particles given (bodies released later have none yet)
+            owned = np.asarray(body, np.int64)
+            body_particles = np.bincount(owned[owned >= 0], minlength=self.body_count) if np.any(owned >= 0) else np.zeros(self.body_count)
+        self.body_particles = np.asarray(body_particles, np.int64).reshape(-1)
+        self.body_particle_max = int(self.body_particles.max()) if len(self.body_particles) else 0
+        self.body_sum_replicas = body_sum_replicas(self.body_particle_max, self.device.is_cuda)
         self.body_mass_array = wp.array(bm.astype(np.float32), dtype=float, device=self.device)
         self.body_inv_inertia = wp.array(bi, dtype=wp.mat33, device=self.device)
         self.small_particles = bool(np.any(np.isin(kind, [KIND_NAMES["small_rigid"], KIND_NAMES["small_wall"]])))

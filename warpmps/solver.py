@@ -217,7 +217,7 @@ class Solver:
         specs = step_buffers.declared_buffers(decl, own)
         specs.update({n: b for n, b in step_buffers.CATALOGUE.items() if b.carried})  # the clock and the guard's
         self.buffers = step_buffers.StepBuffers(specs, self.model.capacity, max(self.model.body_count, 1), self.model.device,
-                                                members=self.model.member_count)
+                                                members=self.model.member_count, body_sum_replicas=self.model.body_sum_replicas)
         if self.model.body_count:
             self.body_arrays = contact.body_arrays(self.model, self.state.body_q, self.buffers.body_contacts)
         stages, checked = [], []

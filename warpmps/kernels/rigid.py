@@ -8,7 +8,9 @@ and du_i = u_i - (U_k + omega_k x r_i) its change from the body's rigid motion a
 
     ``rigid_sum`` (reductions over the body's particles, atomic adds):
         M_k = sum m_i,   dP_k = sum m_i du_i,   dL_k = sum m_i r_i x du_i             (eq. 10-13)
-    ``rigid_update`` (one thread per body):
+        each into R partial sums per body (slot i adds into copy i mod R), so that the adds of a big
+        body's particles do not queue on one address (R = 1 on the CPU: Model.body_sum_replicas)
+    ``rigid_update`` (one thread per body; adds up the R copies first):
         U_k' = U_k + dP_k / M_k,   x_k(t+dt) = x_k(t) + dt (U_k + U_k') / 2       (eq. 10-11)
         L_k <- L_k + dL_k,   omega = I_k^-1 L_k,   I_k^-1 = R_k I_body^-1 R_k^T      (eq. 12-15)
         theta = dt |omega|,  q = (omega/|omega| sin(theta/2), cos(theta/2)),  q_k <- q q_k (eq. 16-18)
@@ -66,6 +68,7 @@ def rigid_sum(
     particle_v: wp.array(dtype=wp.vec3),
     particle_a_contact: wp.array(dtype=wp.vec3),
     particle_a_friction: wp.array(dtype=wp.vec3),
+    replicas: int,
     body_mass: wp.array(dtype=float),
     body_momentum: wp.array(dtype=wp.vec3),
     body_angular_momentum: wp.array(dtype=wp.vec3),
@@ -77,9 +80,10 @@ def rigid_sum(
     m = props.density[i] * props.volume[i]
     r = rest_offset(props, body_q, b, i)
     du = particle_v[i] + dt[0] * (particle_a_contact[i] + particle_a_friction[i]) - rigid_velocity(body_v, body_w, b, r)
-    wp.atomic_add(body_mass, b, m)
-    wp.atomic_add(body_momentum, b, m * du)
-    wp.atomic_add(body_angular_momentum, b, m * wp.cross(r, du))
+    k = b * replicas + i % replicas
+    wp.atomic_add(body_mass, k, m)
+    wp.atomic_add(body_momentum, k, m * du)
+    wp.atomic_add(body_angular_momentum, k, m * wp.cross(r, du))
 
 
 @wp.func
@@ -112,6 +116,7 @@ def rigid_update(
     dt: wp.array(dtype=float),
     body_inv_inertia: wp.array(dtype=wp.mat33),
     body: BodyState,
+    replicas: int,
     body_mass: wp.array(dtype=float),
     body_momentum: wp.array(dtype=wp.vec3),
     body_angular_momentum: wp.array(dtype=wp.vec3),
@@ -119,15 +124,21 @@ def rigid_update(
 ):
     k = wp.tid()
     tf = body.q[k]
-    mass = body_mass[k]
+    mass = float(0.0)
+    dp = wp.vec3(0.0)
+    dl = wp.vec3(0.0)
+    for c in range(replicas):  # the body's R partial sums, in a fixed order
+        mass += body_mass[k * replicas + c]
+        dp += body_momentum[k * replicas + c]
+        dl += body_angular_momentum[k * replicas + c]
     h = dt[0]
     if mass <= 0.0 or h <= 0.0:  # a body with no active particle (not yet released) stays as it is
         copy_body(body, body_new, k)
         return
-    u = body.v[k] + body_momentum[k] / mass
+    u = body.v[k] + dp / mass
     x = wp.transform_get_translation(tf) + (0.5 * h) * (body.v[k] + u)
     q = wp.transform_get_rotation(tf)
-    ang = body.L[k] + body_angular_momentum[k]
+    ang = body.L[k] + dl
     inv_i = body_inv_inertia[k]
     omega = world_inverse_inertia(q, inv_i) * ang
     w_len = wp.length(omega)

@@ -9,19 +9,29 @@ from .base import Term, struct
 from .contact import has_bodies
 
 
+def sum_replicas(model, body_mass):
+    """R, the partial sums per body that the sum arrays hold: their length over max(K, 1) (the
+    Solver sizes them Model.body_sum_replicas per body; arrays of one per body give R = 1)."""
+    slots = max(model.body_count, 1)
+    if body_mass.shape[0] % slots:
+        raise ValueError(f"body sum arrays of length {body_mass.shape[0]}: must be a multiple of the {slots} body slots")
+    return body_mass.shape[0] // slots
+
+
 def launch_rigid_sum(model, count, dt, body_q, body_v, body_w, v, a_contact, a_friction, body_mass, body_momentum, body_angular_momentum):
     body_mass.zero_()
     body_momentum.zero_()
     body_angular_momentum.zero_()
     launch(rigid.rigid_sum, model.capacity,
            [count, dt, model.particles, body_q, body_v, body_w, v, a_contact,
-            a_friction], [body_mass, body_momentum, body_angular_momentum], model.device)
+            a_friction, sum_replicas(model, body_mass)], [body_mass, body_momentum, body_angular_momentum], model.device)
 
 
 def launch_rigid_update(model, dt, body_q, body_v, body_w, body_L, body_mass, body_momentum, body_angular_momentum,
                         body_q_new, body_v_new, body_w_new, body_L_new):
-    launch(rigid.rigid_update, model.body_count, [dt, model.body_inv_inertia, body_state(body_q, body_v, body_w, body_L), body_mass, body_momentum,
-                                                  body_angular_momentum], [body_state(body_q_new, body_v_new, body_w_new, body_L_new)], model.device)
+    launch(rigid.rigid_update, model.body_count, [dt, model.body_inv_inertia, body_state(body_q, body_v, body_w, body_L),
+                                                  sum_replicas(model, body_mass), body_mass, body_momentum, body_angular_momentum],
+           [body_state(body_q_new, body_v_new, body_w_new, body_L_new)], model.device)
 
 
 def body_state(q, v, w, L):
