@@ -470,7 +470,7 @@ class SceneBuilder:
             rest=np.concatenate(self._rest),
             body_mass=[b["mass"] for b in self.bodies] or None,
             body_inv_inertia=[b["inv_inertia"] for b in self.bodies] or None,
-            body_particles=[b["particles"] for b in self.bodies] or None,
+            body_particles=[b.get("particles", 0) for b in self.bodies] or None,
         )
         model.body_density = np.array([bd["mass"] / bd["volume"] for bd in self.bodies], np.float64)  # kg/m^3, incl. bodies released later
         state = State(model, x, np.concatenate(self._v), body_q=[b["q"] for b in self.bodies] or None,

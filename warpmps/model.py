@@ -105,8 +105,8 @@ class Model:
         body_count: number of rigid bodies; body_mass (numpy [K], kg); body_inv_inertia
             (mat33 [max(K, 1)], 1/(kg m^2)): pseudo-inverse of the inertia tensor about the centre of
             mass, in the body frame. body_particles (numpy [K]): particles of each body once placed
-            (given by the builder, which knows the bodies a feeder releases later; else counted from
-            ``body``); body_particle_max: the largest;
+            (the larger of those given, by the builder, which knows the bodies a feeder releases
+            later, and those counted from ``body``); body_particle_max: the largest;
             body_sum_replicas: copies of the per-body sums (:func:`body_sum_replicas`).
         n0, lap_norm: ideal-lattice constants (dimensionless).
         d0 (m): reference diameter; params: the MPSParams struct passed to kernels.
@@ -157,10 +157,10 @@ class Model:
             bm[: self.body_count] = body_mass
             bi[: self.body_count] = np.asarray(body_inv_inertia, np.float64).reshape(-1, 3, 3)
         self.body_mass = bm[: self.body_count].copy()
-        if body_particles is None:  # counted from the particles given (bodies released later have none yet)
-            owned = np.asarray(body, np.int64)
-            body_particles = np.bincount(owned[owned >= 0], minlength=self.body_count) if np.any(owned >= 0) else np.zeros(self.body_count)
-        self.body_particles = np.asarray(body_particles, np.int64).reshape(-1)
+        owned = np.asarray(body, np.int64)
+        counted = np.bincount(owned[owned >= 0], minlength=self.body_count)[: self.body_count] if np.any(owned >= 0) else np.zeros(self.body_count, np.int64)
+        given = np.zeros(self.body_count, np.int64) if body_particles is None else np.asarray(body_particles, np.int64).reshape(-1)
+        self.body_particles = np.maximum(counted, given)  # bodies released later have no particle yet: the builder says how many
         self.body_particle_max = int(self.body_particles.max()) if len(self.body_particles) else 0
         self.body_sum_replicas = body_sum_replicas(self.body_particle_max, self.device.is_cuda)
         self.body_mass_array = wp.array(bm.astype(np.float32), dtype=float, device=self.device)
