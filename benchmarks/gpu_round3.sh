@@ -6,6 +6,7 @@
 #   PHASE=tests the CUDA variants of the test suite, the CPU/CUDA agreement record, cold start
 #   PHASE=ens   issue 21: members one after another against worker processes on one GPU
 #   PHASE=batch issue 21: MEMBERS (32) members of CASE (bridge) batched against ALONE (1) of them alone, DURATION (10) s
+#   PHASE=sweep issue 21: the worked sweep, SEEDS (16) seeds at each of CLEARANCES (1.5,1.7,1.9), batched (--batch auto)
 #   PHASE=raft  issue 22: 2,000 logs against 28 big ones, one address a body (R = 1) against the partial sums
 #   PHASE=peer  issue 22: PySPH's OpenCL backend against warpmps at the block's sizes (carry .peer too)
 # Each command has its own timeout, so that a phase cut short keeps what it measured.
@@ -49,6 +50,11 @@ case ${PHASE:-a18} in
     timeout ${T_BATCH:-560} python3 benchmarks/batch_gpu.py --case ${CASE:-bridge} --members ${MEMBERS:-32} --duration ${DURATION:-10} \
       --alone ${ALONE:-1} --json "$OUT/batch_${MEMBERS:-32}.json" > "$OUT/batch_${MEMBERS:-32}.log" 2>&1
     echo "batch rc=$?" >> "$OUT/runs.txt"
+    ;;
+  sweep)
+    timeout ${T_SWEEP:-580} python3 -m warpmps sweep bridge --seeds ${SEEDS:-16} --set deck_clearance=${CLEARANCES:-1.5,1.7,1.9} --set jitter_yaw=10 \
+      --duration ${DURATION:-10} --out "$OUT/sweep" --device cuda --scheduler serial --batch auto --plot > "$OUT/sweep.log" 2>&1
+    echo "sweep rc=$?" >> "$OUT/runs.txt"
     ;;
   raft)
     timeout ${T_RAFT:-560} python3 benchmarks/raft.py --device cuda --logs 2000 --compare 28 --replicas 1,auto --steps 100 \

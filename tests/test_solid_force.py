@@ -227,6 +227,7 @@ class Plate(warpmps.Scene):
     name = "solid_force_plate"
     description = "a horizontal plate under still water"
     Params = PlateParams
+    average = "instant"  # the SolidForce's filter
     run_defaults = {"duration": 0.01, "output_interval": 0.01}
 
     def reference_speed(self, p, solver):
@@ -240,7 +241,7 @@ class Plate(warpmps.Scene):
         b.add_particles(b.lattice((-e, -e, -3 * d), (L + e, L + e, -d)), "dummy")
         b.add_fluid_block((0, 0, -5 * d), (L, L, -3 * d))  # water under the plate: it sees only dummies
         b.solids["plate"] = (plate.start, plate.stop)
-        force = SolidForce("plate", moment_about=(0.5 * L, 0.5 * L, 0.0))
+        force = SolidForce("plate", moment_about=(0.5 * L, 0.5 * L, 0.0), average=self.average)
         b.add_diagnostic(*force.series())
         b.attrs.update(surface=H, area=L * L)
 
@@ -328,6 +329,68 @@ def test_plate_force_vs_hydrostatics(device, mode):
     exact = -RHO * G * (sim.attrs["surface"] - 0.0) * sim.attrs["area"]
     err = F[2] / exact - 1.0
     assert abs(err) <= 0.03, f"{mode}: F_z = {F[2]:.5g} N, rho g h A = {exact:.5g} N, error {100 * err:+.2f} %"
+
+
+class PlateInterval(Plate):
+    name = "solid_force_plate_interval"
+    average = "interval"
+
+
+def test_interval_average_is_the_mean_of_the_steps_forces(device):
+    """average = "interval": a sample is sum_k dt_k F_k / sum_k dt_k over the steps since the last
+    sample, F_k the pair forces of step k (at x* with p(n*), the step's own buffers), against the
+    float64 reference of this file evaluated on each step's buffers. The water starts moving onto
+    the plate at 0.3 m/s, so the force grows from step to step and the mean differs from every
+    single step's force. Tolerance RTOL_SUM of the sum of the terms' magnitudes (module doc).
+    Also: the moment series reads the same mean, a sample with no step since the last is zero,
+    the sums survive state() / load_state() (checkpoints), and a batch refuses the case."""
+    from warpmps.batch import check_members
+    from warpmps.config import ConfigError
+
+    sim = warpmps.Simulation(PlateInterval(), device=device, pressure_gradient="symmetric", gravity=(0.0, 0.0, -G))
+    assert "solid_force_plate" in sim.stages
+    force, moment = diag(sim, "force_plate"), diag(sim, "force_plate_moment")
+    assert force.attrs["instantaneous"] == 0 and "time average" in force.attrs["filter"]
+    v = sim.state.particle_v.numpy()
+    fluid = sim.model.particle_kind.numpy() == KIND_NAMES["fluid"]
+    v[fluid] = (0.0, 0.0, -0.3)
+    sim.state.particle_v.assign(v)
+    sim.solver.buffers.time_end.fill_(1.0e9)  # no landing on an output time
+    m, b = sim.model, sim.solver.buffers
+    names = np.array([{c: n for n, c in KIND_NAMES.items()}[int(k)] for k in m.particle_kind.numpy()])
+    ids = m.particle_id.numpy()
+    lo, hi = sim.solids["plate"]
+    solid = (ids >= lo) & (ids < hi)
+    cp = contact_params(m, sim.case.solver)
+    consts = dict(mode=1, re_ratio=sim.case.solver.re_ratio, n0=m.n0, n0_grad=m.n0_grad, pressure_scale=f32(cp.pressure_scale),
+                  area_factor=f32(cp.area_factor))
+    ref_pt = f32(force.moment_about)
+    steps, total, mags, weight = [], np.zeros((4, 3)), np.zeros(4), 0.0
+    for _ in range(4):
+        sim.solver.simulate(1)
+        h = float(sim.state.dt.numpy()[0])
+        x, p = b.particle_x_star.numpy(), b.particle_p_new.numpy()
+        _, out, scale = reference(x, m.particle_diameter.numpy(), names, p, p, solid, ref_pt, **consts)
+        steps.append(out[0] + out[1])
+        total += h * out
+        mags += h * scale
+        weight += h
+    want, tol = total / weight, RTOL_SUM * mags / weight
+    st = force.state()
+    F, M = force.sample(sim), moment.sample(sim)
+    assert np.abs(F - (want[0] + want[1])).max() <= tol[0] + tol[1], f"mean force {F} N, reference {want[0] + want[1]} N"
+    assert np.abs(M - (want[2] + want[3])).max() <= tol[2] + tol[3], f"mean moment {M} N m, reference {want[2] + want[3]} N m"
+    spread = min(abs(s[2] - want[0][2]) for s in steps)
+    assert spread > 100 * tol[0], f"every step's F_z within {spread:.3g} N of the mean: the test would not tell a mean from one step"
+    assert abs(want[0][2]) > 100 * tol[0], "the mean force is too close to zero to test anything"
+    assert np.all(force.sample(sim) == 0.0), "a sample with no step since the last is zero"
+    force.load_state(st)
+    assert np.array_equal(force.sample(sim), F), "the interval's sums restored from state()"
+    fresh = warpmps.Simulation(PlateInterval(), device=device, pressure_gradient="symmetric", gravity=(0.0, 0.0, -G))
+    with pytest.raises(ConfigError, match="force_plate.*adds a stage"):
+        check_members([fresh, fresh])
+    with pytest.raises(ValueError, match="average = 'peak'"):
+        SolidForce("plate", average="peak")
 
 
 # ============================================================================= diagnostics API

@@ -96,7 +96,7 @@ def check_members(sims):
             if tuple(getattr(sim.model, name)) != tuple(getattr(first.model, name)):
                 raise ConfigError(f"{where}: its domain ({name}) differs from member 0's: a batch shares one guard box")
         for d in sim.diagnostics:
-            if type(d).stage is not Diagnostic.stage:
+            if getattr(d, "sums_in_steps", getattr(type(d), "stage", Diagnostic.stage) is not Diagnostic.stage):
                 raise ConfigError(f"{where}: the diagnostic {d.name!r} adds a stage to the step (it sums during steps); "
                                   "a batch takes its members' diagnostics at output times only: run this case alone")
         own = [_emitter_key(e) for e in sim.emitters]

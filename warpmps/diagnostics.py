@@ -33,6 +33,12 @@ class Diagnostic:
         """A Stage to add to the step, or None."""
         return None
 
+    @property
+    def sums_in_steps(self):
+        """Whether the diagnostic adds a stage that sums during the steps (a batch, which samples
+        its members at output times only, cannot run it)."""
+        return type(self).stage is not Diagnostic.stage
+
     def sample(self, sim):
         raise NotImplementedError
 
@@ -380,14 +386,16 @@ class _SolidForcePass:
     read the last one already: at each sample time the first of the group to be sampled launches
     it, the others read it, whatever their order in the diagnostics list."""
 
-    def __init__(self, solid, moment_about):
+    def __init__(self, solid, moment_about, average="instant"):
         self.solid = solid
         self.ids = None if isinstance(solid, str) else solid
         self.ref = tuple(float(v) for v in moment_about)
+        self.average = average
         self._out = None
         self._last = None
-        self._count = 0  # passes launched
+        self._count = 0  # passes launched (instant) or intervals read (interval)
         self._seen = {}  # id(consumer) -> the pass it read last
+        self._sum = None  # interval: sum of dt F [4] and of dt [1] since the last sample (device)
 
     def resolve(self, sim):
         if self.ids is None:
@@ -406,19 +414,70 @@ class _SolidForcePass:
         self._seen[key] = self._count
         return self._last
 
+    def _setup(self, m):
+        from .terms.contact import contact_params
+
+        self._cp = contact_params(m, m.solver_config)
+        self._mode = _GRADIENT_MODES[m.solver_config.pressure_gradient]
+
+    def stage(self, solver):
+        """interval: the step's stage adding dt F of the step's pair forces (at x*, with p(n*))."""
+        m, s, b = solver.model, solver.state, solver.buffers
+        self._setup(m)
+        self._sum = wp.zeros(4, dtype=wp.vec3, device=m.device)
+        self._weight = wp.zeros(1, dtype=float, device=m.device)
+        standard = m.solver_config.pressure_gradient == "standard"
+
+        def accumulate():
+            if self.ids is None:
+                raise RuntimeError(f"SolidForce {self.solid!r}: the solid's ids are resolved at the first sample; "
+                                   "step the solver through a Simulation, which samples before its first step")
+            p_hat = b.particle_p_hat if standard else b.particle_p_new
+            ops.launch_deck_force(m, solver.grid, s.particle_count, self._cp, self._mode, self.ids[0], self.ids[1], b.particle_x_star,
+                                  b.particle_p_new, p_hat, self._sum, ref=self.ref, grid_slack=b.grid_slack_star, scale=s.dt,
+                                  weight=self._weight)
+
+        reads = ("grid:particle_x", "grid_slack_star", "dt", "particle_x_star", "particle_p_new") + (("particle_p_hat",) if standard else ())
+        name = self.solid if isinstance(self.solid, str) else f"{self.solid[0]}_{self.solid[1]}"
+        return Stage(f"solid_force_{name}", accumulate, [deck_force], reads=reads)
+
+    def _collect(self, sim):
+        """interval: the mean since the last sample, sum dt F / sum dt (zero before any step); resets the sums."""
+        self.resolve(sim)
+        tot = self._sum.numpy().astype(np.float64)
+        w = float(self._weight.numpy()[0])
+        self._sum.zero_()
+        self._weight.zero_()
+        self._last = tot / w if w > 0.0 else np.zeros_like(tot)
+        self._count += 1
+
+    def state(self):
+        if self._sum is None:
+            return {}
+        return {"sum": self._sum.numpy().copy(), "weight": self._weight.numpy().copy()}  # copies: on the CPU numpy() is a view
+
+    def load_state(self, st):
+        if self._sum is not None and "sum" in st:
+            self._sum.assign(wp.array(st["sum"], dtype=wp.vec3, device=self._sum.device))
+            self._weight.assign(wp.array(st["weight"], dtype=float, device=self._weight.device))
+
     def _launch(self, sim):
+        if self.average == "interval":
+            if self._sum is None:
+                raise RuntimeError("SolidForce(average='interval'): its stage is not in this simulation's step")
+            return self._collect(sim)
         m, s, solver = sim.model, sim.state, sim.solver
         id_lo, id_hi = self.resolve(sim)
         if self._out is None:
-            from .terms.contact import contact_params
-
+            self._setup(m)
             self._out = wp.zeros(4, dtype=wp.vec3, device=m.device)
-            self._cp = contact_params(m, m.solver_config)
-            self._mode = _GRADIENT_MODES[m.solver_config.pressure_gradient]
+            self._one = wp.ones(1, dtype=float, device=m.device)
+            self._one_weight = wp.zeros(1, dtype=float, device=m.device)
         solver.build_grid(s.particle_x)
         p_hat = solver.buffers.get("particle_p_hat", s.particle_p)  # read in the standard gradient's mode only
+        self._out.zero_()
         ops.launch_deck_force(m, solver.grid, s.particle_count, self._cp, self._mode, id_lo, id_hi, s.particle_x, s.particle_p,
-                              p_hat, self._out, ref=self.ref)
+                              p_hat, self._out, ref=self.ref, scale=self._one, weight=self._one_weight)
         self._last = self._out.numpy().astype(np.float64)
         self._count += 1
 
@@ -449,6 +508,13 @@ class SolidForce(Diagnostic):
             bed): the results are rotated back to world axes; 0: plain x, y, z.
         moment_about (m): the moment's reference point, in the model (channel) frame.
         parts: whether :meth:`series` includes the water's and the bodies' parts.
+        average: ``"instant"`` (the default): the forces at the sample time, from the state
+            (x(t), p) after the step; ``"interval"``: the time average over the output interval
+            before each sample, sum dt F / sum dt, of the forces each step's pressure gradient
+            and contact exert (at the predicted positions x*, with p(n*)): a box filter as wide
+            as the output interval, which keeps a short impact's impulse but not its peak. It
+            adds a stage to the step: one pass over the water and body particles (about the cost
+            of the number-density pass) per force; a batch cannot run it.
 
     Series (all [3] in world axes: horizontal downstream, across, vertical up; instantaneous, at
     the sample time, from the pair forces of kernels/deck_force.py: the water's pressure-gradient
@@ -469,7 +535,10 @@ class SolidForce(Diagnostic):
 
     units = "N"
 
-    def __init__(self, solid, name=None, slope_angle=0.0, moment_about=(0.0, 0.0, 0.0), parts=True):
+    def __init__(self, solid, name=None, slope_angle=0.0, moment_about=(0.0, 0.0, 0.0), parts=True, average="instant"):
+        if average not in ("instant", "interval"):
+            raise ValueError(f"SolidForce: average = {average!r}: choose 'instant' (the force at each sample time) or "
+                             "'interval' (its time average over the output interval)")
         if isinstance(solid, str):
             if not solid:
                 raise ValueError("SolidForce: solid = '': give a solid's name or (id_lo, id_hi)")
@@ -498,11 +567,27 @@ class SolidForce(Diagnostic):
         c, s = math.cos(slope_angle), math.sin(slope_angle)
         self.e_h = np.array([c, 0.0, s])  # world horizontal, downstream, in channel coordinates
         self.e_v = np.array([-s, 0.0, c])  # world up
-        self._pass = _SolidForcePass(solid, self.moment_about)
+        self.average = average
+        self._pass = _SolidForcePass(solid, self.moment_about, average)
         what = {"solid": solid} if isinstance(solid, str) else {"particle_ids": np.array(solid)}
-        self.attrs = dict(what, axes="world: horizontal downstream, across, vertical up", instantaneous=1,
+        filt = ({"instantaneous": 1, "filter": "none: the force at the sample time"} if average == "instant" else
+                {"instantaneous": 0, "filter": "time average (box) over the output interval before each sample, of every step's pair forces"})
+        self.attrs = dict(what, axes="world: horizontal downstream, across, vertical up", **filt,
                           method="pair forces of the solid's particles on water (pressure gradient) and bodies (contact, no friction)")
         self._series = None
+
+    def stage(self, solver):
+        return self._pass.stage(solver) if self.average == "interval" else None
+
+    @property
+    def sums_in_steps(self):
+        return self.average == "interval"
+
+    def state(self):
+        return self._pass.state()
+
+    def load_state(self, st):
+        self._pass.load_state(st)
 
     @property
     def ids(self):

@@ -118,11 +118,21 @@ def launch_projected_area(model, count, x0, x1, y0, z0, d, ny, nz, x, cell_mark,
                                                              model.particles, x], [cell_mark, body_in_range], model.device)
 
 
-def launch_deck_force(model, grid, count, contact_params, mode, id_lo, id_hi, x, p, p_min, out, ref=(0.0, 0.0, 0.0)):
+def launch_deck_force(model, grid, count, contact_params, mode, id_lo, id_hi, x, p, p_min, out, ref=(0.0, 0.0, 0.0), *,
+                      grid_slack=None, scale=None, weight=None):
     """Force and moment on the solid of particle ids [id_lo, id_hi) (kernels/deck_force.py): ``out``
-    [4] vec3 is zeroed, then gets the water's and the bodies' force (N) and their moments (N m)
-    about ``ref`` (m, model frame); an ``out`` of 2 entries gets the two forces only."""
-    out.zero_()
+    [4] vec3 gets the water's and the bodies' force (N) and their moments (N m) about ``ref`` (m,
+    model frame); an ``out`` of 2 entries gets the two forces only. With ``scale`` None, ``out`` is
+    zeroed first and holds the forces at this instant; with ``scale`` (float [1], e.g. the step's
+    dt) the pass adds scale * forces to ``out`` and scale to ``weight`` (float [1]): a sum over
+    steps, no allocation (a step stage). grid_slack: float [1], how far x may be from the
+    positions the grid holds (m; None: 0)."""
+    if scale is None:
+        out.zero_()
+        scale = wp.ones(1, dtype=float, device=model.device)
+        weight = wp.zeros(1, dtype=float, device=model.device)
+    if grid_slack is None:
+        grid_slack = wp.zeros(1, dtype=float, device=model.device)
     _launch(deck_force.deck_force, model.capacity, [grid.id, count, model.params, contact_params, int(mode), int(id_lo), int(id_hi), model.particles,
                                                      x, p, p_min,
-                                                     wp.vec3(*(float(v) for v in ref))], [out], model.device)
+                                                     wp.vec3(*(float(v) for v in ref)), grid_slack, scale], [out, weight], model.device)

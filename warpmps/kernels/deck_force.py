@@ -19,7 +19,11 @@ without damping, friction left out) gives the pair force G_ij = p_c(r, d_ij) A_i
 
 Each pair force acts at the solid particle's centre x_j. Outputs (summed with atomic adds, so
 ``out`` must be zeroed first): out[0] = F_water, out[1] = F_logs, out[2] = M_water, out[3] =
-M_logs. An ``out`` of 2 entries gets the forces only (the moments are skipped).
+M_logs, each times the weight h = scale[0], and out_weight[0] += h (thread 0): with scale = [1]
+one pass gives the forces at one instant; with scale = the step's dt, a pass every step sums
+dt F over an interval, whose mean is sum dt F / sum dt. An ``out`` of 2 entries gets the forces
+only (the moments are skipped). The grid may have been built on other positions, up to
+grid_slack[0] (m) away: the queries are widened by it.
 """
 
 import warp as wp
@@ -43,10 +47,16 @@ def deck_force(
     particle_p: wp.array(dtype=float),
     particle_p_min: wp.array(dtype=float),
     ref: wp.vec3,
+    grid_slack: wp.array(dtype=float),
+    scale: wp.array(dtype=float),
     out: wp.array(dtype=wp.vec3),
+    out_weight: wp.array(dtype=float),
 ):
     i = wp.tid()
-    if i >= count[0]:
+    h = scale[0]
+    if i == 0:
+        wp.atomic_add(out_weight, 0, h)
+    if i >= count[0] or h <= 0.0:
         return
     ki = props.kind[i]
     water = ki == FLUID
@@ -62,7 +72,7 @@ def deck_force(
     norm = params.n0
     if mode == 2:
         norm = params.n0_grad
-    radius = wp.max(params.query_radius, contact_params.query_radius)
+    radius = wp.max(params.query_radius, contact_params.query_radius) + grid_slack[0]
     for j in wp.hash_grid_query(grid, xi, radius):
         if j >= count[0]:
             continue
@@ -97,10 +107,10 @@ def deck_force(
                 m_logs += wp.cross(xj - ref, f)
     moments = out.shape[0] >= 4
     if water:
-        wp.atomic_add(out, 0, f_water)
+        wp.atomic_add(out, 0, h * f_water)
         if moments:
-            wp.atomic_add(out, 2, m_water)
+            wp.atomic_add(out, 2, h * m_water)
     else:
-        wp.atomic_add(out, 1, f_logs)
+        wp.atomic_add(out, 1, h * f_logs)
         if moments:
-            wp.atomic_add(out, 3, m_logs)
+            wp.atomic_add(out, 3, h * m_logs)
