@@ -26,6 +26,8 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--set", action="append", default=[], help="solver setting name=value (e.g. wall_penetration=off)")
+    ap.add_argument("--force", action="store_true",
+                    help="also the water's force on the obstacle, at each output time (instant) and averaged over each output interval")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
 
@@ -66,6 +68,11 @@ def main(argv=None):
             b.add_fluid_block((L - CL, 0, 0), (L, W, CH))
             b.add_tank((0, 0, 0), (L, W, H), open_top=False)
             b.add_solid(Box(tuple(olo), tuple(ohi)), name="obstacle")
+            if a.force:
+                from warpmps.diagnostics import SolidForce
+
+                b.add_diagnostic(*SolidForce("obstacle", name="force_obstacle_instant", parts=False).series())
+                b.add_diagnostic(*SolidForce("obstacle", name="force_obstacle_interval", parts=False, average="interval").series())
 
     WallImpact.Params = Params
     sim = warpmps.Simulation(WallImpact(), device=a.device)
@@ -90,12 +97,22 @@ def main(argv=None):
         row = dict(t=round(s.time, 6), steps=s.steps, behind_wall=inside, past_tank=past, in_obstacle=in_obstacle,
                    escaped=int(c[COUNTERS["escaped"]]), corrections=int(c[COUNTERS["wall_corrections"]]),
                    max_speed=float(np.linalg.norm(s.velocities("fluid"), axis=1).max()), wall_s=round(time.perf_counter() - t0, 1))
+        if a.force:
+            for name in ("force_obstacle_instant", "force_obstacle_interval"):
+                row[name] = [float(v) for v in s.series[name][-1]]
         rows.append(row)
         print(json.dumps(row), flush=True)
 
     print(f"particles {sim.particle_count}, water {len(sim.positions('fluid'))}, stages {sim.stages}", flush=True)
     sim.run(on_output=sample, raise_on_trip=False)
-    summary = dict(d0=d0, settings=a.set, particles=sim.particle_count, stopped=str(sim.stopped) if sim.stopped else None,
+    extra = {}
+    if a.force:  # what each stage costs (launched alone, ms): the interval force's pass against the number density's
+        from throughput import stage_times
+
+        sim.solver.buffers.time_end.fill_(1.0e9)  # else the clock, at the output time, gives dt = 0 and the dt-weighted pass does nothing
+        st = stage_times(sim, 3)
+        extra = {"stage_ms": st, "step_ms_sum": sum(st.values())}
+    summary = dict(d0=d0, settings=a.set, particles=sim.particle_count, stopped=str(sim.stopped) if sim.stopped else None, **extra,
                    worst_behind_wall=max(r["behind_wall"] for r in rows), worst_past_tank=max(r["past_tank"] for r in rows),
                    worst_in_obstacle=max(r["in_obstacle"] for r in rows), escaped=rows[-1]["escaped"],
                    max_speed=max(r["max_speed"] for r in rows), wall_s=rows[-1]["wall_s"], rows=rows)

@@ -348,7 +348,7 @@ def test_interval_average_is_the_mean_of_the_steps_forces(device):
     from warpmps.config import ConfigError
 
     sim = warpmps.Simulation(PlateInterval(), device=device, pressure_gradient="symmetric", gravity=(0.0, 0.0, -G))
-    assert "solid_force_plate" in sim.stages
+    assert "sum_force_plate" in sim.stages
     force, moment = diag(sim, "force_plate"), diag(sim, "force_plate_moment")
     assert force.attrs["instantaneous"] == 0 and "time average" in force.attrs["filter"]
     v = sim.state.particle_v.numpy()

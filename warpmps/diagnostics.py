@@ -420,8 +420,8 @@ class _SolidForcePass:
         self._cp = contact_params(m, m.solver_config)
         self._mode = _GRADIENT_MODES[m.solver_config.pressure_gradient]
 
-    def stage(self, solver):
-        """interval: the step's stage adding dt F of the step's pair forces (at x*, with p(n*))."""
+    def stage(self, solver, label):
+        """interval: the step's stage (named ``label``) adding dt F of the step's pair forces (at x*, with p(n*))."""
         m, s, b = solver.model, solver.state, solver.buffers
         self._setup(m)
         self._sum = wp.zeros(4, dtype=wp.vec3, device=m.device)
@@ -438,8 +438,7 @@ class _SolidForcePass:
                                   weight=self._weight)
 
         reads = ("grid:particle_x", "grid_slack_star", "dt", "particle_x_star", "particle_p_new") + (("particle_p_hat",) if standard else ())
-        name = self.solid if isinstance(self.solid, str) else f"{self.solid[0]}_{self.solid[1]}"
-        return Stage(f"solid_force_{name}", accumulate, [deck_force], reads=reads)
+        return Stage(label, accumulate, [deck_force], reads=reads)
 
     def _collect(self, sim):
         """interval: the mean since the last sample, sum dt F / sum dt (zero before any step); resets the sums."""
@@ -577,7 +576,7 @@ class SolidForce(Diagnostic):
         self._series = None
 
     def stage(self, solver):
-        return self._pass.stage(solver) if self.average == "interval" else None
+        return self._pass.stage(solver, f"sum_{self._base}") if self.average == "interval" else None
 
     @property
     def sums_in_steps(self):
@@ -627,18 +626,20 @@ class SolidForce(Diagnostic):
 class DeckForce(SolidForce):
     """Force of the water and the logs on the deck (N), [F_horizontal, F_y, F_vertical] in world
     axes (the channel frame rotated back by the bed angle), from the pair forces of
-    kernels/deck_force.py at the sample time (instantaneous): a :class:`SolidForce` of the
+    kernels/deck_force.py at the sample time (instantaneous; ``average="interval"``: their time
+    average over the output interval, as :class:`SolidForce`): a :class:`SolidForce` of the
     particles with ids in [id_lo, id_hi), series ``deck_force``; ``part`` = "water" or "logs"
     samples that part alone (series ``deck_force_water`` / ``deck_force_logs``), and
     :meth:`parts` gives the two parts read from this object's pass."""
 
-    def __init__(self, id_lo, id_hi, slope_angle, part="total"):
+    def __init__(self, id_lo, id_hi, slope_angle, part="total", average="instant"):
         if part not in ("total", "water", "logs"):
             raise ValueError(f"DeckForce: part = {part!r}: choose total, water or logs")
-        super().__init__((id_lo, id_hi), name="deck_force", slope_angle=slope_angle)
+        super().__init__((id_lo, id_hi), name="deck_force", slope_angle=slope_angle, average=average)
         self.id_lo, self.id_hi = int(id_lo), int(id_hi)
         self.part = part
-        self.attrs = {"axes": "world: horizontal downstream, across, vertical up", "instantaneous": 1,
+        self.attrs = {"axes": "world: horizontal downstream, across, vertical up", "instantaneous": self.attrs["instantaneous"],
+                      "filter": self.attrs["filter"],
                       "method": "pair forces of deck particles on water (pressure gradient) and logs (contact, no friction)"}
         if part != "total":
             self.name = f"deck_force_{part}"

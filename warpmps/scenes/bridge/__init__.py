@@ -60,7 +60,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ...bodies import LogParams
-from ...config import check_range
+from ...config import check_choice, check_range
 from .._common import ModuleScene
 
 DESCRIPTION = "the paper's scene: logs in a steep stream (Fr 1.15) jam under a slab bridge (~250k particles, GPU)"
@@ -141,6 +141,9 @@ class Params(LogParams):
             Log particles there give ``projected_area_ratio`` and ``logs_in_range``.
         capacity_factor: particle capacity over the initial particle count. The log particles,
             half a second of inflow and 1024 particles are added on top.
+        deck_force_average: the filter of the ``deck_force`` series: ``"instant"`` (the force
+            at each output time) or ``"interval"`` (its time average over each output interval:
+            one more pass a step, and a sweep's members then run one at a time, not batched).
     """
 
     scale: float = 1.0
@@ -180,6 +183,7 @@ class Params(LogParams):
     discharge_x: float = 1.0
     range_length: float = 2.0
     capacity_factor: float = 1.5
+    deck_force_average: str = "instant"
 
     def __post_init__(self):
         super().__post_init__()
@@ -218,6 +222,7 @@ class Params(LogParams):
         check_range("discharge_x", self.discharge_x, 0.0, self.channel_length)
         check_range("range_length", self.range_length, 0.0, self.deck_x, lo_open=True)
         check_range("capacity_factor", self.capacity_factor, 1.0, 10.0)
+        check_choice("deck_force_average", self.deck_force_average, ("instant", "interval"))
         check_range("d0", self.d0, 0.0, self.depth * self.scale / 3.0, lo_open=True)  # at least 3 particles over the scaled depth
         check_range("seed", self.seed, 0, None)  # numpy's generators take no negative seed
         Geometry(self)  # the checks on lattice-rounded lengths (deck above the water, deck before the weir), before any work

@@ -107,7 +107,7 @@ def build(b, p, solver):
     fr = Froude(q, inflow_level, g.W, _g_normal(solver))
     b.add_diagnostic(up, down, inflow_level, q, fr)
     b.add_diagnostic(LogsNearDeck(x_face, p.range_length * p.scale, -g.road_w, g.W + g.road_w, g.deck_z0 + g.deck_t + g.up_wall, d, g.W * g.h))
-    force = DeckForce(deck_lo, deck_hi, th)
+    force = DeckForce(deck_lo, deck_hi, th, average=p.deck_force_average)
     b.add_diagnostic(force, *force.parts())
     b.add_diagnostic(ParticleAccounting(solver.rho0 * d**3))
 
