@@ -28,6 +28,10 @@ case ${PHASE:-a18} in
         --out "$OUT/b22_run_$label" >> "$OUT/b22_$label.log" 2>&1
       echo "$label bridge_run rc=$?" >> "$OUT/runs.txt"
     done
+    # the interval-averaged deck force's stage (sum_deck_force) against the rest of the step
+    timeout 100 python3 benchmarks/throughput.py --device cuda --case bridge --steps 200 --stages --set deck_force_average=interval \
+      --label head_force_interval --json "$OUT/b22_throughput.json" >> "$OUT/b22_head.log" 2>&1
+    echo "head force_interval stages rc=$?" >> "$OUT/runs.txt"
     ;;
   tests)
     timeout 240 python3 -m pytest -q -k cuda tests > "$OUT/pytest_cuda.log" 2>&1; echo "pytest rc=$?" >> "$OUT/runs.txt"

@@ -421,7 +421,8 @@ class _SolidForcePass:
         self._mode = _GRADIENT_MODES[m.solver_config.pressure_gradient]
 
     def stage(self, solver, label):
-        """interval: the step's stage (named ``label``) adding dt F of the step's pair forces (at x*, with p(n*))."""
+        """interval: the step's stage (named ``label``) adding dt F of the step's pair forces (at x*, with p(n*); the
+        logs' contact at x* too)."""
         m, s, b = solver.model, solver.state, solver.buffers
         self._setup(m)
         self._sum = wp.zeros(4, dtype=wp.vec3, device=m.device)
@@ -509,9 +510,12 @@ class SolidForce(Diagnostic):
         parts: whether :meth:`series` includes the water's and the bodies' parts.
         average: ``"instant"`` (the default): the forces at the sample time, from the state
             (x(t), p) after the step; ``"interval"``: the time average over the output interval
-            before each sample, sum dt F / sum dt, of the forces each step's pressure gradient
-            and contact exert (at the predicted positions x*, with p(n*)): a box filter as wide
-            as the output interval, which keeps a short impact's impulse but not its peak. It
+            before each sample (since the last sample: a run ending between output times starts
+            the next interval there), sum dt F / sum dt, of the water's pressure-gradient pair
+            forces of each step (at the predicted positions x*, with p(n*), as the step applies
+            them) and the logs' contact pressure, evaluated at x* too (the step's contact uses
+            x(t + dt), a dt^2 a apart): a box filter as wide as the output interval, which keeps
+            a short impact's impulse but not its peak. It
             adds a stage to the step: one pass over the water and body particles (about the cost
             of the number-density pass) per force; a batch cannot run it.
 
@@ -576,7 +580,7 @@ class SolidForce(Diagnostic):
         self._series = None
 
     def stage(self, solver):
-        return self._pass.stage(solver, f"sum_{self._base}") if self.average == "interval" else None
+        return self._pass.stage(solver, f"sum_{self.name}") if self.average == "interval" else None
 
     @property
     def sums_in_steps(self):

@@ -127,6 +127,8 @@ def launch_deck_force(model, grid, count, contact_params, mode, id_lo, id_hi, x,
     dt) the pass adds scale * forces to ``out`` and scale to ``weight`` (float [1]): a sum over
     steps, no allocation (a step stage). grid_slack: float [1], how far x may be from the
     positions the grid holds (m; None: 0)."""
+    if (scale is None) != (weight is None):
+        raise ValueError("launch_deck_force: give scale and weight together (a sum over steps), or neither (one instant)")
     if scale is None:
         out.zero_()
         scale = wp.ones(1, dtype=float, device=model.device)

@@ -69,6 +69,7 @@ def deck_force(
     f_logs = wp.vec3(0.0)
     m_water = wp.vec3(0.0)
     m_logs = wp.vec3(0.0)
+    found = int(0)  # pairs with the solid: a particle with none adds nothing (no atomic traffic)
     norm = params.n0
     if mode == 2:
         norm = params.n0_grad
@@ -98,6 +99,7 @@ def deck_force(
                 f = (params.dim / norm * pij * props.volume[j] * w / (r * r)) * rij
                 f_water += f
                 m_water += wp.cross(xj - ref, f)
+                found += 1
         else:
             dij = 0.5 * (di + props.diameter[j])
             if r < dij:
@@ -105,6 +107,9 @@ def deck_force(
                 f = (contact_pressure(contact_params, r, dij) * area / r) * rij
                 f_logs += f
                 m_logs += wp.cross(xj - ref, f)
+                found += 1
+    if found == 0:
+        return
     moments = out.shape[0] >= 4
     if water:
         wp.atomic_add(out, 0, h * f_water)
