@@ -74,7 +74,7 @@ class ProbePressure(Diagnostic):
                      reads=("grid:particle_x", "grid_slack_star", "dt", "particle_x_star", "particle_p_new"))
 
     def state(self):
-        return {"sum": self.probe_sum.numpy(), "weight": self.probe_weight.numpy()}
+        return {"sum": self.probe_sum.numpy().copy(), "weight": self.probe_weight.numpy().copy()}  # copies: on the CPU numpy() is a view
 
     def load_state(self, st):
         self.probe_sum.assign(wp.array(st["sum"], dtype=float, device=self.probe_sum.device))
