@@ -28,7 +28,7 @@ def test_hydrostatic_stage_list_is_minimal(device):
     # correction (water and walls) and the escape removal (on_escape = "remove", the default).
     assert sim.stages == ["clock", "grid", "neighbors_moved", "neighbors", "viscosity", "predictor", "collision", "grid_slack_star", "neighbors_check",
                           "number_density", "pressure", "pressure_gradient", "corrector", "wall_penetration", "guard", "escape_check", "probes",
-                          "commit", "escape_remove"]
+                          "commit", "escape_remove", "wall_corrections"]
     std = warpmps.Simulation("hydrostatic", device=device, pressure_gradient="standard", nu=0.0, collision="off",
                              damping_time=0.0, neighbor_list_size=0, wall_penetration="off", on_escape="stop", **SMALL_HYDRO)
     assert std.stages == ["clock", "grid", "predictor", "grid_slack_star", "number_density", "pressure", "pressure_min",

@@ -26,7 +26,8 @@ from warpmps.config import SolverConfig
 from warpmps.kernels.neighbors import NeighborList, listed_static
 from warpmps.scene import Scene
 from warpmps.state import COUNTERS
-from warpmps.terms.wall_penetration import launch_wall_penetration
+from warpmps.state import N_COUNTERS
+from warpmps.terms.wall_penetration import launch_commit_corrections, launch_wall_penetration
 
 from support import make_grid
 
@@ -167,6 +168,32 @@ def test_water_thrown_at_a_wall_stays_in_the_tank(device):
     assert len(counts) == 15 and max(counts) == 0, counts
     assert len(sim.positions("fluid")) == water and sim.series["particles_escaped"][-1] == 0
     assert sim.state.counters.numpy()[COUNTERS["wall_corrections"]] > 0  # the impact did push particles into the wall
+
+
+def test_tripped_step_counts_no_correction(device):
+    """The step's corrections reach the counters only when the step commits: commit_corrections adds
+    each member's tally to its own counter unless the guard tripped, and zeroes the tally either
+    way (a batch redoes a tripped step for its survivors, which must not count it twice). Two
+    members' counters, exact integers."""
+    from warpmps.kernels.common import NO_TRIP
+
+    from types import SimpleNamespace
+
+    two = SimpleNamespace(member_count=2, device=wp.get_device(device))  # what launch_commit_corrections reads of a model
+
+    k = COUNTERS["wall_corrections"]
+    counters = wp.array(np.arange(2 * N_COUNTERS, dtype=np.int32), dtype=wp.int32, device=device)
+    before = counters.numpy().copy()
+    tally = wp.array(np.array([5, 7], np.int32), dtype=wp.int32, device=device)
+    tripped = wp.array(np.array([3 * 2**28 + 11], np.int32), dtype=wp.int32, device=device)
+    launch_commit_corrections(two, tripped, counters, tally)
+    assert np.array_equal(counters.numpy(), before) and tally.numpy().tolist() == [0, 0]
+    tally.assign(np.array([5, 7], np.int32))
+    launch_commit_corrections(two, wp.array(np.array([NO_TRIP], np.int32), dtype=wp.int32, device=device), counters, tally)
+    want = before.copy()
+    want[k] += 5
+    want[N_COUNTERS + k] += 7
+    assert np.array_equal(counters.numpy(), want) and tally.numpy().tolist() == [0, 0]
 
 
 def test_wall_penetration_switch():

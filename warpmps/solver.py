@@ -62,6 +62,7 @@ STEP = (
     SCENE_STAGES,                # e.g. probes
     integration.COMMIT,          # copy the new state over the old unless the guard tripped; advance the clock
     escape.REMOVE,               # escaped water particles removed and counted          (only with on_escape = "remove")
+    wall_penetration.COUNT,      # the step's wall corrections added to the counters unless the guard tripped
     EMITTERS,                    # inflow (soluble moving wall), outflow, log feeder
 )
 

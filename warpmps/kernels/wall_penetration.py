@@ -10,7 +10,9 @@ the solid. A water particle i is behind the wall when its position x_i (at t + d
 (all the solid lies on one side of a particle near or in its first layers); the particle moves
 along n_i out of the cell that holds it (to where the ray x_i + t n_i leaves the cell, plus 10^-3 d_j / 2), and
 loses the part of its velocity into the solid, u_i <- u_i - min(u_i . n_i, 0) n_i (the wall is
-inelastic, as the collision model's wall contact with restitution 0). Each correction is counted.
+inelastic, as the collision model's wall contact with restitution 0). Each correction is counted
+into the step's tally of its member, which ``commit_corrections`` adds to the counters after the
+step's commit unless the guard tripped (a tripped step commits nothing and so counts nothing).
 The candidates are read from x* (walls and dummies do not move: x* is their position). They come
 from the step's neighbour list where it holds every wall and dummy within r_w of x_i
 (:func:`.neighbors.listed_static`: |x_i - x_ref_i| + r_w at most the list radius, which the list's
@@ -20,6 +22,8 @@ radius, 2.1 d_max plus the skin, leaves 0.6 d_max for), else from the hash grid.
 import warp as wp
 
 from .common import DUMMY, FLUID, N_COUNTERS, NO_TRIP, WALL, MPSParams, weight
+
+C_WALL_CORRECTIONS = wp.constant(8)  # State.counters index of the corrections (warpmps.state.COUNTERS["wall_corrections"])
 from .neighbors import listed_static
 from .pair_loop import pair_kernel
 from .particles import Particles
@@ -32,14 +36,13 @@ class Inputs:
     props: Particles
     x: wp.array(dtype=wp.vec3)  # x* (m): where the walls and dummies are
     x_new: wp.array(dtype=wp.vec3)  # positions at t + dt (m), checked
-    guard_key: wp.array(dtype=wp.int32)  # [1]: the steps after a guard trip (not committed) count no correction
 
 
 @wp.struct
 class Outputs:
     x_new: wp.array(dtype=wp.vec3)  # positions at t + dt (m), corrected in place
     v_new: wp.array(dtype=wp.vec3)  # velocities at t + dt (m/s), corrected in place
-    corrections: wp.array(dtype=wp.int32)  # corrections so far (cumulative): [m * N_COUNTERS] for member m (0 alone)
+    corrections: wp.array(dtype=wp.int32)  # this step's corrections of member m (0 alone) at [m]
 
 
 @wp.struct
@@ -101,8 +104,21 @@ def finish(inp: Inputs, out: Outputs, s: Sum, i: int):
     vn = wp.dot(v, n)
     if vn < 0.0:
         out.v_new[i] = v - vn * n
-    if inp.guard_key[0] == NO_TRIP:
-        wp.atomic_add(out.corrections, inp.props.member[i] * N_COUNTERS, 1)
+    wp.atomic_add(out.corrections, inp.props.member[i], 1)
 
 
 wall_penetration = pair_kernel("wall_penetration", Inputs, Outputs, Sum, begin, pair, finish, only=FLUID, covered=listed_static)
+
+
+@wp.kernel
+def commit_corrections(
+    guard_key: wp.array(dtype=wp.int32),
+    counters: wp.array(dtype=wp.int32),
+    step_corrections: wp.array(dtype=wp.int32),
+):
+    """counters[m N_COUNTERS + C_WALL_CORRECTIONS] += step_corrections[m] unless the step's guard
+    tripped; the step's tally is zeroed either way (one thread per member)."""
+    m = wp.tid()
+    if guard_key[0] == NO_TRIP:
+        counters[m * N_COUNTERS + C_WALL_CORRECTIONS] = counters[m * N_COUNTERS + C_WALL_CORRECTIONS] + step_corrections[m]
+    step_corrections[m] = 0
