@@ -63,10 +63,19 @@ def _emitter_key(e):
     return owner
 
 
+def _sums_in_steps(d):
+    """Diagnostic.sums_in_steps; for an object not derived from Diagnostic, whether it has a stage
+    method of its own."""
+    from .diagnostics import Diagnostic
+
+    if isinstance(d, Diagnostic):
+        return d.sums_in_steps
+    return getattr(type(d), "stage", Diagnostic.stage) is not Diagnostic.stage
+
+
 def check_members(sims):
     """Refuse (ConfigError) a list of Simulations that cannot run as one batch, naming the first
     reason; returns nothing."""
-    from .diagnostics import Diagnostic
     from .emitters import Inflow, LogFeeder, Outflow
 
     if not sims:
@@ -96,7 +105,7 @@ def check_members(sims):
             if tuple(getattr(sim.model, name)) != tuple(getattr(first.model, name)):
                 raise ConfigError(f"{where}: its domain ({name}) differs from member 0's: a batch shares one guard box")
         for d in sim.diagnostics:
-            if getattr(d, "sums_in_steps", getattr(type(d), "stage", Diagnostic.stage) is not Diagnostic.stage):
+            if _sums_in_steps(d):
                 raise ConfigError(f"{where}: the diagnostic {d.name!r} adds a stage to the step (it sums during steps); "
                                   "a batch takes its members' diagnostics at output times only: run this case alone")
         own = [_emitter_key(e) for e in sim.emitters]

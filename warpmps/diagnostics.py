@@ -471,13 +471,10 @@ class _SolidForcePass:
         if self._out is None:
             self._setup(m)
             self._out = wp.zeros(4, dtype=wp.vec3, device=m.device)
-            self._one = wp.ones(1, dtype=float, device=m.device)
-            self._one_weight = wp.zeros(1, dtype=float, device=m.device)
         solver.build_grid(s.particle_x)
         p_hat = solver.buffers.get("particle_p_hat", s.particle_p)  # read in the standard gradient's mode only
-        self._out.zero_()
         ops.launch_deck_force(m, solver.grid, s.particle_count, self._cp, self._mode, id_lo, id_hi, s.particle_x, s.particle_p,
-                              p_hat, self._out, ref=self.ref, scale=self._one, weight=self._one_weight)
+                              p_hat, self._out, ref=self.ref)
         self._last = self._out.numpy().astype(np.float64)
         self._count += 1
 

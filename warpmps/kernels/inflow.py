@@ -33,6 +33,7 @@ C_NEXT_ID = wp.constant(4)
 C_RELEASED = wp.constant(5)
 C_PENDING = wp.constant(6)
 C_ESCAPED = wp.constant(7)
+C_WALL_CORRECTIONS = wp.constant(8)
 CAPACITY_CAUSE = wp.constant(3)
 
 

@@ -22,8 +22,7 @@ radius, 2.1 d_max plus the skin, leaves 0.6 d_max for), else from the hash grid.
 import warp as wp
 
 from .common import DUMMY, FLUID, N_COUNTERS, NO_TRIP, WALL, MPSParams, weight
-
-C_WALL_CORRECTIONS = wp.constant(8)  # State.counters index of the corrections (warpmps.state.COUNTERS["wall_corrections"])
+from .inflow import C_WALL_CORRECTIONS
 from .neighbors import listed_static
 from .pair_loop import pair_kernel
 from .particles import Particles
