@@ -36,10 +36,17 @@ def test_hydrostatic(device):
     # the free surface settles at the still-water depth (volume method, within one particle)
     h = sim.series_array("free_surface_height")[-1]
     assert abs(h - H) < sim.model.d0
-    # The probe pressures of this undamped run are not asserted: the cubic start lattice
-    # rearranges at ~0.5 s, and the probes then read -8 % to +5 % of rho g h depending on the
-    # round-off path of that rearrangement (docs/validation.md); the pressure is checked at the
-    # model's equilibrium below.
+    # the probe pressures hold steady over the last second: the means over 1.0-1.5 s and
+    # 1.5-2.0 s differ by at most 3 % of rho g h. Measured with the case's 3 d0 sensors on two
+    # round-off paths of the lattice's rearrangement (CPU, courant_sound 0.2 and 0.19): 0.5 % /
+    # 0.7 % and 1.5 % / 1.3 % at 0.1 / 0.15 m, against 4-5 % with eq. 7's weight at the probe
+    # (docs/validation.md, "Hydrostatic"); 3 % is twice the larger. Their level is not asserted
+    # here: it reads 3-6 % low on this undamped run, depending on the path; the level is checked
+    # at the model's equilibrium below.
+    _, early, exact, _ = hydrostatic_error(sim, (1.0, 1.5))
+    _, late, _, _ = hydrostatic_error(sim, (1.5, 2.0))
+    drift = np.abs(late - early) / exact
+    assert np.all(drift <= 0.03), f"probe means {early} Pa (1.0-1.5 s) vs {late} Pa (1.5-2.0 s): drift {drift}"
 
 
 def test_hydrostatic_pressure(device):

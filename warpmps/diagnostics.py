@@ -15,6 +15,7 @@ import warp as wp
 
 from . import ops
 from .kernels import channel_gauges, deck_force, gauges, probes
+from .config import check_range
 from .model import KIND_NAMES
 from .solver import Stage
 
@@ -46,20 +47,29 @@ class Diagnostic:
 class ProbePressure(Diagnostic):
     """Water pressure at fixed points, time-averaged over each output interval (Pa).
 
-    Every step adds dt * p(x_k) (the Shepard average of eq. 7 weights over water particles, at the
-    predicted positions where the pressure is computed); a sample is the sum over the interval
-    divided by the interval's length. ``depths`` (m, below the still-water surface) is stored as
-    an attribute.
+    Every step adds dt * p(x_k), a Shepard average over water particles at the predicted positions
+    where the pressure is computed (:mod:`warpmps.kernels.probes`); a sample is the sum over the
+    interval divided by the interval's length. ``depths`` (m, below the still-water surface) is
+    stored as an attribute.
+
+    ``radius`` (m): None for the MPS weight of eq. 7 within r_e, which the nearest particle
+    dominates (it is singular at r = 0); a length > 0 for a sensor of that radius, the Wendland C2
+    weight, which averages over every particle within it (docs/validation.md, "Hydrostatic").
     """
 
     name = "probe_pressure"
     modules = (probes, gauges)
     units = "Pa"
 
-    def __init__(self, points, depths):
+    def __init__(self, points, depths, radius=None):
+        if radius is not None:
+            check_range("radius", radius, 0.0, None, lo_open=True)
         self.points = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        self.radius = 0.0 if radius is None else float(radius)
+        weight = "MPS weight (eq. 7) within r_e" if radius is None else f"Wendland C2 weight, support radius {self.radius:g} m"
         self.attrs = {"depths": np.asarray(depths, dtype=np.float64), "points": self.points.astype(np.float64),
-                      "average": "time average over the output interval preceding each sample"}
+                      "average": "time average over the output interval preceding each sample", "weight": weight,
+                      "radius": self.radius}
         self._arrays = None
 
     def stage(self, solver):
@@ -70,7 +80,8 @@ class ProbePressure(Diagnostic):
         s = solver.state
         b = solver.buffers
         return Stage("probes", lambda: ops.launch_probe_pressure(m, solver.grid, s.particle_count, self.probe_x, s.dt, b.particle_x_star,
-                                                                 b.particle_p_new, self.probe_sum, self.probe_weight, b.grid_slack_star), [probes],
+                                                                 b.particle_p_new, self.probe_sum, self.probe_weight, b.grid_slack_star,
+                                                                 self.radius), [probes],
                      reads=("grid:particle_x", "grid_slack_star", "dt", "particle_x_star", "particle_p_new"))
 
     def state(self):

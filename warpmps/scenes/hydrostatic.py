@@ -6,7 +6,9 @@ pressure (alpha = 0.4, acting on approaching pairs only; the exact answer does n
 removes that energy, and the water is at rest after ``settle_time`` (1.5 s). Diagnostics: pressure
 at probes on the tank's vertical centre line at given depths below the still-water surface
 (time-averaged over each output interval), the free-surface height (volume method, at the centre),
-the water's kinetic energy and largest speed. Exact answer: p = rho g h, compared over
+the water's kinetic energy and largest speed. A probe is a sensor of radius 3 d0 (a smooth
+Wendland weight over the water particles within it), wide enough to span the odd-even
+alternation of the layers' pressures. Exact answer: p = rho g h, compared over
 settle_time <= t <= duration. Probes sit at least 5 d0 below the surface: the free-surface
 particles carry p = 0, which puts the effective surface about d0/2 low, an O(d0) error that at
 2.5 d0 depth is 9 % (docs/validation.md).
@@ -16,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import check_range
+from ..config import check_choice, check_range
 from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "water at rest in a tank; probe pressure vs rho g h, free-surface height"
@@ -39,6 +41,12 @@ class Params:
             (0, depth); the probes sit on the tank's vertical centre line.
         settle_time [s]: time after which the water is taken to be at rest. The probe pressures
             are compared with rho g h over settle_time <= t <= duration.
+        probe_weight: how a probe averages the water particles' pressures: ``"wendland"`` (a
+            sensor of radius ``probe_radius``: the smooth Wendland C2 weight over every particle
+            within it) or ``"mps"`` (eq. 7's weight within r_e, singular at the probe, so the
+            nearest particle dominates; the case's probes before 2026-12-17).
+        probe_radius [m]: the sensor radius of the ``"wendland"`` weight, at least d0; None:
+            3 d0, which spans the odd-even alternation of the layers' pressures (docs/validation.md).
     """
 
     d0: float = 0.02
@@ -47,6 +55,8 @@ class Params:
     depth: float = 0.2
     probe_depths: tuple = (0.1, 0.15)
     settle_time: float = 1.5
+    probe_weight: str = "wendland"
+    probe_radius: float | None = None
 
     def __post_init__(self):
         small = min(self.length, self.width, self.depth)
@@ -57,6 +67,9 @@ class Params:
         for h in self.probe_depths:
             check_range("probe_depths", h, 0.0, self.depth, lo_open=True, hi_open=True)
         check_range("settle_time", self.settle_time, 0.0, None)
+        check_choice("probe_weight", self.probe_weight, ("wendland", "mps"))
+        if self.probe_radius is not None:
+            check_range("probe_radius", self.probe_radius, self.d0, None)
 
 
 SOLVER_DEFAULTS = {"gravity_ramp": 0.2, "pressure_gradient": "symmetric", "artificial_viscosity": 0.4}
@@ -77,7 +90,10 @@ def build(b, p: Params, solver):
     b.add_fluid_block((0, 0, 0), (lx, ly, h))
     b.add_tank((0, 0, 0), (lx, ly, h + 4 * d))
     probes = [(0.5 * lx, 0.5 * ly, h - depth) for depth in p.probe_depths]
-    b.add_diagnostic(ProbePressure(probes, p.probe_depths),
+    radius = None
+    if p.probe_weight == "wendland":
+        radius = 3.0 * d if p.probe_radius is None else p.probe_radius
+    b.add_diagnostic(ProbePressure(probes, p.probe_depths, radius=radius),
                      WaterLevel("free_surface_height", [(0.5 * lx, 0.5 * ly, 0.0)], half_width=min(lx, ly) / 4.0, top=h + 4 * d), FluidMotion())
     b.attrs.update({"still_water_depth": h, "tank_length": lx, "tank_width": ly, "settle_time": p.settle_time})
 
