@@ -5,7 +5,9 @@ particle frames the pressure at the probe points re-read with both probe weights
 For each it gives the means over 0.5-1.0, 1.0-1.5 and 1.5-2.0 s relative to rho g h, and the
 scatter of the frame samples after 1 s. A least-squares line p = rho g s (depth - delta) through
 the interior water's pressures (3 d0 from the side walls, depth 0.25-0.8 H) over the last two
-windows gives the slope s and the offset delta.
+windows gives the slope s and the offset delta. Last, the share of the artificial viscous
+pressure q_ij (:mod:`warpmps.kernels.artificial_viscosity`) in the pair pressures that hold the
+water up around the first probe's depth (1.5-2.0 s, every fifth frame).
 
     python benchmarks/hydrostatic_probes.py --d0 0.02,0.0133,0.01 --out /tmp/hs3 --json hs3.json
     python benchmarks/hydrostatic_probes.py --from /tmp/hs3 ...   # re-read runs made before
@@ -68,6 +70,28 @@ def line_fit(frames, d0, depth_h, length, width, rho_g, lo, hi):
     return {"slope_over_rho_g": float(a / rho_g), "offset_m": float(-b / a), "offset_d0": float(-b / a / d0)}
 
 
+def viscous_share(frames, d0, depth_h, length, width, depth, alpha, c):
+    """sum q_ij w z^2/r^2 / sum (p_i + p_j) w z^2/r^2 over the pairs of interior water particles
+    within 1.5 d0 of the given depth (the vertical part of eq. 2's sum, where the weight is carried)."""
+    t, off, kind_all = frames["time"][:], frames["offset"][:], frames["kind"][:]
+    re, arcd = 2.1 * d0, alpha * 1000.0 * c * d0
+    q_sum = p_sum = 0.0
+    for k in np.nonzero((t > 1.5 + 1e-9) & (t <= 2.0 + 1e-9))[0][::5]:
+        s = slice(off[k], off[k + 1])
+        x, v, p, kind = frames["position"][s].astype(float), frames["velocity"][s].astype(float), frames["pressure"][s], kind_all[s]
+        sel = np.nonzero((kind == 0) & (np.abs(x[:, 0] - length / 2) < length / 2 - 3 * d0)
+                         & (np.abs(x[:, 1] - width / 2) < width / 2 - 3 * d0) & (np.abs(depth_h - x[:, 2] - depth) < 1.5 * d0))[0]
+        for i in sel:
+            rij = x - x[i]
+            r2 = (rij ** 2).sum(1)
+            m = (r2 > 0) & (r2 < re * re) & (kind != 2)  # every non-dummy neighbour, as eq. 2's sum
+            q = arcd * np.maximum(-np.einsum("ij,ij->i", v[m] - v[i], rij[m]), 0.0) / (r2[m] + 0.01 * d0 * d0)
+            wz = (re / np.sqrt(r2[m]) - 1.0) * rij[m, 2] ** 2 / r2[m]
+            q_sum += float((wz * q).sum())
+            p_sum += float((wz * (p[i] + p[m])).sum())
+    return q_sum / p_sum
+
+
 def analyse(run_dir, d0):
     with h5py.File(os.path.join(run_dir, "hydrostatic.h5")) as f:
         attrs = dict(f.attrs)
@@ -89,6 +113,9 @@ def analyse(run_dir, d0):
             res[name] = {f"{lo}-{hi}": (v[(t > lo + 1e-9) & (t <= hi + 1e-9)].mean(0) - 1).tolist() for lo, hi in WINDOWS}
             res[name]["frame_sd_after_1s"] = v[t > 1.0].std(0).tolist()
         res["line_fit_1.0-2.0"] = line_fit(fr, d0, H, L, W, rho_g, 1.0, 2.0)
+        import warpmps
+        solver = warpmps.make_case("hydrostatic", d0=d0).solver
+        res["viscous_share_at_first_probe"] = viscous_share(fr, d0, H, L, W, float(depths[0]), solver.artificial_viscosity, solver.sound_speed)
     return res
 
 
@@ -118,6 +145,7 @@ def main(argv=None):
                   "| frame sd after 1 s:", " / ".join(f"{100 * v:.1f} %" for v in r[name]["frame_sd_after_1s"]))
         fit = r["line_fit_1.0-2.0"]
         print(f"   line fit 1.0-2.0 s: slope {fit['slope_over_rho_g']:.4f} rho g, zero {1000 * fit['offset_m']:.2f} mm ({fit['offset_d0']:.2f} d0) below the surface")
+        print(f"   artificial viscous pressure's share of the pair pressures at {r['depths'][0]} m: {100 * r['viscous_share_at_first_probe']:.2f} %")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"case": "hydrostatic", "device": a.device, "settings": a.set, "runs": rows}, f, indent=1)
