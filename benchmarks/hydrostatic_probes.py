@@ -3,7 +3,9 @@
 particle frames the pressure at the probe points re-read with both probe weights
 (:mod:`warpmps.kernels.probes`): eq. 7's within r_e, and the Wendland C2 sensor of radius 3 d0.
 For each it gives the means over 0.5-1.0, 1.0-1.5 and 1.5-2.0 s relative to rho g h, and the
-scatter of the frame samples after 1 s. A least-squares line p = rho g s (depth - delta) through
+scatter of the frame samples after 1 s. (The re-read means are of the frames, instantaneous
+samples at the output times from the positions after the step; the case's own probes average
+every step's pressure at the predicted positions. On the 0.02 m run the two agree to 0.2 %.) A least-squares line p = rho g s (depth - delta) through
 the interior water's pressures (3 d0 from the side walls, depth 0.25-0.8 H) over the last two
 windows gives the slope s and the offset delta. Last, the share of the artificial viscous
 pressure q_ij (:mod:`warpmps.kernels.artificial_viscosity`) in the pair pressures that hold the
@@ -20,6 +22,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import h5py
 import numpy as np
@@ -33,7 +36,8 @@ def wendland(r, radius):
 
 
 def read_probes(frames, points, d0, re_ratio, rho_g, depths):
-    """Per weight, per frame, per probe: the Shepard average of the water's pressure / (rho g h)."""
+    """Per weight, per frame, per probe: the Shepard average of the water's pressure / (rho g h),
+    with eq. 7's weight (r_e = re_ratio d) and the 3 d0 Wendland sensor of the case's default."""
     t, off = frames["time"][:], frames["offset"][:]
     kind = frames["kind"][:]
     out = {"mps_eq7": [], "sensor_3d0": []}
@@ -70,11 +74,11 @@ def line_fit(frames, d0, depth_h, length, width, rho_g, lo, hi):
     return {"slope_over_rho_g": float(a / rho_g), "offset_m": float(-b / a), "offset_d0": float(-b / a / d0)}
 
 
-def viscous_share(frames, d0, depth_h, length, width, depth, alpha, c):
+def viscous_share(frames, d0, depth_h, length, width, depth, alpha, c, rho0, re_ratio):
     """sum q_ij w z^2/r^2 / sum (p_i + p_j) w z^2/r^2 over the pairs of interior water particles
     within 1.5 d0 of the given depth (the vertical part of eq. 2's sum, where the weight is carried)."""
     t, off, kind_all = frames["time"][:], frames["offset"][:], frames["kind"][:]
-    re, arcd = 2.1 * d0, alpha * 1000.0 * c * d0
+    re, arcd = re_ratio * d0, alpha * rho0 * c * d0
     q_sum = p_sum = 0.0
     for k in np.nonzero((t > 1.5 + 1e-9) & (t <= 2.0 + 1e-9))[0][::5]:
         s = slice(off[k], off[k + 1])
@@ -92,7 +96,7 @@ def viscous_share(frames, d0, depth_h, length, width, depth, alpha, c):
     return q_sum / p_sum
 
 
-def analyse(run_dir, d0):
+def analyse(run_dir, d0, settings):
     with h5py.File(os.path.join(run_dir, "hydrostatic.h5")) as f:
         attrs = dict(f.attrs)
         ts, ps = f["series/time"][:], f["series/probe_pressure"][:]
@@ -101,21 +105,24 @@ def analyse(run_dir, d0):
         weight = pa["weight"] if "weight" in pa else "mps (eq. 7)"
         vmax = f["series/max_speed"][:]
     H, L, W = (float(attrs[k]) for k in ("still_water_depth", "tank_length", "tank_width"))
-    rho_g = 1000.0 * 9.81
+    import warpmps
+    from warpmps.cli import parse_sets
+
+    solver = warpmps.make_case("hydrostatic", {"d0": str(d0), **parse_sets(settings)}, strings=True).solver
+    rho_g = solver.rho0 * float(np.linalg.norm(solver.gravity))
     rel = ps / (rho_g * depths)
     res = {"d0": d0, "particles_deep": round(H / d0), "case_probe_weight": str(weight), "depths": depths.tolist(),
            "case_probes": {f"{lo}-{hi}": (rel[(ts > lo + 1e-9) & (ts <= hi + 1e-9)].mean(0) - 1).tolist() for lo, hi in WINDOWS},
            "max_speed_last_0.25s": float(vmax[ts > 1.75].max())}
     with h5py.File(os.path.join(run_dir, "hydrostatic.frames.h5")) as f:
         fr = f["frames"]
-        t, reads = read_probes(fr, points, d0, 2.1, rho_g, depths)
+        t, reads = read_probes(fr, points, d0, solver.re_ratio, rho_g, depths)
         for name, v in reads.items():
             res[name] = {f"{lo}-{hi}": (v[(t > lo + 1e-9) & (t <= hi + 1e-9)].mean(0) - 1).tolist() for lo, hi in WINDOWS}
             res[name]["frame_sd_after_1s"] = v[t > 1.0].std(0).tolist()
         res["line_fit_1.0-2.0"] = line_fit(fr, d0, H, L, W, rho_g, 1.0, 2.0)
-        import warpmps
-        solver = warpmps.make_case("hydrostatic", d0=d0).solver
-        res["viscous_share_at_first_probe"] = viscous_share(fr, d0, H, L, W, float(depths[0]), solver.artificial_viscosity, solver.sound_speed)
+        res["viscous_share_at_first_probe"] = viscous_share(fr, d0, H, L, W, float(depths[0]), solver.artificial_viscosity, solver.sound_speed,
+                                                            solver.rho0, solver.re_ratio)
     return res
 
 
@@ -128,6 +135,10 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], help="a scene or solver setting, as for warpmps run --set")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
+    import warp
+
+    print(f"# hydrostatic_probes.py --d0 {a.d0} --device {a.device} --set {a.set}{' --from ' + a.source if a.source else ''}; "
+          f"warp {warp.config.version}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     rows = []
     for text in a.d0.split(","):
         d0 = float(text)
@@ -136,7 +147,7 @@ def main(argv=None):
             cmd = [sys.executable, "-m", "warpmps", "run", "hydrostatic", "--device", a.device, "--d0", text, "--frames", "--no-usd",
                    "--quiet", "--out", run_dir] + [x for s in a.set for x in ("--set", s)]
             subprocess.run(cmd, check=True)
-        r = analyse(run_dir, d0)
+        r = analyse(run_dir, d0, a.set)
         rows.append(r)
         print(f"d0 = {d0} m ({r['particles_deep']} deep), case probes ({r['case_probe_weight']}):",
               " | ".join(f"{w}: " + " / ".join(f"{100 * v:+.1f} %" for v in r["case_probes"][w]) for w in r["case_probes"]))

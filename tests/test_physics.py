@@ -38,11 +38,12 @@ def test_hydrostatic(device):
     assert abs(h - H) < sim.model.d0
     # the probe pressures hold steady over the last second: the means over 1.0-1.5 s and
     # 1.5-2.0 s differ by at most 3 % of rho g h. Measured with the case's 3 d0 sensors on two
-    # round-off paths of the lattice's rearrangement (CPU, courant_sound 0.2 and 0.19): 0.5 % /
-    # 0.7 % and 1.5 % / 1.3 % at 0.1 / 0.15 m, against 4-5 % with eq. 7's weight at the probe
-    # (docs/validation.md, "Hydrostatic"); 3 % is twice the larger. Their level is not asserted
-    # here: it reads 3-6 % low on this undamped run, depending on the path; the level is checked
-    # at the model's equilibrium below.
+    # round-off paths of the lattice's rearrangement (CPU, courant_sound 0.2 and 0.19): 0.44 % /
+    # 0.63 % and 1.58 % / 1.30 % at 0.1 / 0.15 m; 3 % is about twice the larger. Eq. 7's probes
+    # drifted 0.88 % / 6.55 % and 2.42 % / 0.22 % on the same paths (docs/validation.md,
+    # "Hydrostatic"; docs/runs/2026-12-17/hydrostatic_probes/paths.log). The CUDA path is not yet
+    # measured with the sensors. Their level is not asserted here: it reads 3-8 % low on this
+    # undamped run, depending on the path; the level is checked at the model's equilibrium below.
     _, early, exact, _ = hydrostatic_error(sim, (1.0, 1.5))
     _, late, _, _ = hydrostatic_error(sim, (1.5, 2.0))
     drift = np.abs(late - early) / exact

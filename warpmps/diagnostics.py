@@ -14,8 +14,8 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .kernels import channel_gauges, deck_force, gauges, probes
 from .config import check_range
+from .kernels import channel_gauges, deck_force, gauges, probes
 from .model import KIND_NAMES
 from .solver import Stage
 
@@ -55,6 +55,8 @@ class ProbePressure(Diagnostic):
     ``radius`` (m): None for the MPS weight of eq. 7 within r_e, which the nearest particle
     dominates (it is singular at r = 0); a length > 0 for a sensor of that radius, the Wendland C2
     weight, which averages over every particle within it (docs/validation.md, "Hydrostatic").
+    The series records the choice in its attributes ``weight`` (in words) and ``radius`` (m; 0
+    for eq. 7's weight).
     """
 
     name = "probe_pressure"

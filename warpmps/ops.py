@@ -28,6 +28,8 @@ def launch_probe_pressure(model, grid, count, probe_x, dt, x, p, probe_sum, prob
     radius (m): 0 for the eq. 7 weight within r_e, else the Wendland C2 weight's support (:mod:`.kernels.probes`)."""
     from .terms.base import zero_slack
 
+    if not radius >= 0.0:
+        raise ValueError(f"radius = {radius!r}: allowed 0 (eq. 7's weight) or a sensor radius > 0 (m)")
     _launch(probes.probe_pressure, probe_x.shape[0],
             [grid.id, count, model.params, probe_x, float(radius), dt, model.particle_kind, model.particle_diameter, x, p,
              grid_slack if grid_slack is not None else zero_slack(model.device)], [probe_sum, probe_weight], model.device)

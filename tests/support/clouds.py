@@ -1,6 +1,6 @@
 """Particle clouds and helpers shared by the MPS kernel tests (test_lattice_constants.py,
 test_neighbors.py, test_number_density.py, test_pressure.py, test_pressure_gradient.py,
-test_viscosity.py, test_collision.py, test_integration.py, test_body_pressure.py,
+test_viscosity.py, test_collision.py, test_integration.py, test_body_pressure.py, test_probes.py,
 test_builder_checks.py): every kernel launched through warpmps.ops against the brute-force float64
 NumPy references of tests/support/reference.py (written from the kernels' docstring equations).
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import check_choice, check_range
+from ..config import ConfigError, check_choice, check_range
 from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "water at rest in a tank; probe pressure vs rho g h, free-surface height"
@@ -41,12 +41,13 @@ class Params:
             (0, depth); the probes sit on the tank's vertical centre line.
         settle_time [s]: time after which the water is taken to be at rest. The probe pressures
             are compared with rho g h over settle_time <= t <= duration.
-        probe_weight: how a probe averages the water particles' pressures: ``"wendland"`` (a
+        probe_kernel: how a probe averages the water particles' pressures: ``"wendland"`` (a
             sensor of radius ``probe_radius``: the smooth Wendland C2 weight over every particle
             within it) or ``"mps"`` (eq. 7's weight within r_e, singular at the probe, so the
             nearest particle dominates; the case's probes before 2026-12-17).
-        probe_radius [m]: the sensor radius of the ``"wendland"`` weight, at least d0; None:
+        probe_radius [m]: the sensor radius of the ``"wendland"`` weight, in [d0, depth]; None:
             3 d0, which spans the odd-even alternation of the layers' pressures (docs/validation.md).
+            Only with ``probe_kernel = "wendland"``.
     """
 
     d0: float = 0.02
@@ -55,7 +56,7 @@ class Params:
     depth: float = 0.2
     probe_depths: tuple = (0.1, 0.15)
     settle_time: float = 1.5
-    probe_weight: str = "wendland"
+    probe_kernel: str = "wendland"
     probe_radius: float | None = None
 
     def __post_init__(self):
@@ -67,9 +68,12 @@ class Params:
         for h in self.probe_depths:
             check_range("probe_depths", h, 0.0, self.depth, lo_open=True, hi_open=True)
         check_range("settle_time", self.settle_time, 0.0, None)
-        check_choice("probe_weight", self.probe_weight, ("wendland", "mps"))
+        check_choice("probe_kernel", self.probe_kernel, ("wendland", "mps"))
         if self.probe_radius is not None:
-            check_range("probe_radius", self.probe_radius, self.d0, None)
+            if self.probe_kernel != "wendland":
+                raise ConfigError(f"probe_radius = {self.probe_radius!r} is a sensor radius: allowed only with probe_kernel = 'wendland' "
+                                  f"(probe_kernel = {self.probe_kernel!r} uses eq. 7's r_e)")
+            check_range("probe_radius", self.probe_radius, self.d0, self.depth)
 
 
 SOLVER_DEFAULTS = {"gravity_ramp": 0.2, "pressure_gradient": "symmetric", "artificial_viscosity": 0.4}
@@ -91,7 +95,7 @@ def build(b, p: Params, solver):
     b.add_tank((0, 0, 0), (lx, ly, h + 4 * d))
     probes = [(0.5 * lx, 0.5 * ly, h - depth) for depth in p.probe_depths]
     radius = None
-    if p.probe_weight == "wendland":
+    if p.probe_kernel == "wendland":
         radius = 3.0 * d if p.probe_radius is None else p.probe_radius
     b.add_diagnostic(ProbePressure(probes, p.probe_depths, radius=radius),
                      WaterLevel("free_surface_height", [(0.5 * lx, 0.5 * ly, 0.0)], half_width=min(lx, ly) / 4.0, top=h + 4 * d), FluidMotion())
