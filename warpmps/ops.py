@@ -25,11 +25,10 @@ def launch_gather(model, count, order, src, dst):
 
 def launch_probe_pressure(model, grid, count, probe_x, dt, x, p, probe_sum, probe_weight, grid_slack=None, radius=0.0):
     """grid_slack: how far x may be from the positions the grid holds (float [1], m; None: 0).
-    radius (m): 0 for the eq. 7 weight within r_e, else the Wendland C2 weight's support (:mod:`.kernels.probes`)."""
+    radius (m): 0 for the eq. 7 weight within r_e, else the Wendland C2 weight's support (:mod:`.kernels.probes`;
+    ProbePressure checks it when it is built, not at each launch)."""
     from .terms.base import zero_slack
 
-    if not radius >= 0.0:
-        raise ValueError(f"radius = {radius!r}: allowed 0 (eq. 7's weight) or a sensor radius > 0 (m)")
     _launch(probes.probe_pressure, probe_x.shape[0],
             [grid.id, count, model.params, probe_x, float(radius), dt, model.particle_kind, model.particle_diameter, x, p,
              grid_slack if grid_slack is not None else zero_slack(model.device)], [probe_sum, probe_weight], model.device)

@@ -9,9 +9,11 @@ at probes on the tank's vertical centre line at given depths below the still-wat
 the water's kinetic energy and largest speed. A probe is a sensor of radius 3 d0 (a smooth
 Wendland weight over the water particles within it), wide enough to span the odd-even
 alternation of the layers' pressures. Exact answer: p = rho g h, compared over
-settle_time <= t <= duration. Probes sit at least 5 d0 below the surface: the free-surface
-particles carry p = 0, which puts the effective surface about d0/2 low, an O(d0) error that at
-2.5 d0 depth is 9 % (docs/validation.md).
+settle_time <= t <= duration. The sensors hold steady but read 3-8 % below rho g h at d0 =
+0.02-0.01 m, a bias that refining does not remove: eq. 2's gradient is not exact on the packing
+the water settles into (extrapolating the surface particles' p = 0 to the water's edge made it
+worse; docs/validation.md, "Sensors that span the layers"). Probes sit at least 5 d0 below the
+surface.
 """
 
 from __future__ import annotations
