@@ -156,3 +156,15 @@ def test_writers_create_parent_folders(tmp_path, monkeypatch):
     w.write(sim)
     w.close()
     assert (tmp_path / "c" / "d" / "run.frames.h5").exists()
+
+
+def test_optional_parameter_ranges_are_listed_at_a_none_default():
+    """A parameter whose default is None still shows the range its validation enforces on a
+    value (recorded by check_optional_range), and the listing agrees with the validation."""
+    rows = {r.name: r for r in parameters("hydrostatic")}
+    assert rows["probe_radius"].default is None
+    assert rows["probe_radius"].allowed == "None or [0.02, 0.2]"  # [d0, depth] at the case's d0 = 0.02 m, depth 0.2 m
+    assert rows["dt"].allowed == "None or (0, inf)" and rows["speed_limit"].allowed == "None or (0, inf)"
+    warpmps.make_case("hydrostatic", probe_radius=0.2)
+    with pytest.raises(warpmps.ConfigError, match=r"probe_radius = 0.01 is out of range: allowed \[0.02, 0.2\]"):
+        warpmps.make_case("hydrostatic", probe_radius=0.01)

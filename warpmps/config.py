@@ -72,6 +72,16 @@ def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
         raise ConfigError(f"{name} = {value!r} is out of range: allowed {range_text(lo, hi, lo_open, hi_open)}")
 
 
+def check_optional_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
+    """None, or check_range: the range is recorded (with None allowed) even when value is None,
+    so :func:`warpmps.parameters` shows it at a None default."""
+    _record(name, ("none",))
+    if value is None:
+        _record(name, ("range", lo, hi, lo_open, hi_open))
+        return
+    check_range(name, value, lo, hi, lo_open, hi_open)
+
+
 def check_choice(name, value, choices):
     _record(name, ("choice", tuple(choices)))
     if value not in choices:
@@ -359,8 +369,7 @@ class SolverConfig:
             raise ConfigError(f"gravity = {self.gravity!r} must be three finite numbers (m/s^2)")
         object.__setattr__(self, "gravity", tuple(float(v) for v in g))
         check_range("gravity_ramp", self.gravity_ramp, 0.0, None)
-        if self.sound_speed is not None:
-            check_range("sound_speed", self.sound_speed, 0.0, None, lo_open=True)
+        check_optional_range("sound_speed", self.sound_speed, 0.0, None, lo_open=True)
         check_range("damping_time", self.damping_time, 0.0, None)
         check_range("damping_tau", self.damping_tau, 0.0, None, lo_open=True)
         check_range("artificial_viscosity", self.artificial_viscosity, 0.0, 1.0)
@@ -371,20 +380,17 @@ class SolverConfig:
         if self.dt_mode == "fixed":
             if self.dt is None:
                 raise ConfigError("dt must be given (s, > 0) when dt_mode = 'fixed'")
-        if self.dt is not None:
-            check_range("dt", self.dt, 0.0, None, lo_open=True)
+        check_optional_range("dt", self.dt, 0.0, None, lo_open=True)
         check_range("courant", self.courant, 0.0, 1.0, lo_open=True)
         check_range("courant_sound", self.courant_sound, 0.0, SOUND_COURANT_BOUND, lo_open=True)
         check_range("courant_viscous", self.courant_viscous, 0.0, 0.25, lo_open=True)
         check_range("dt_max", self.dt_max, 0.0, None, lo_open=True)
-        if self.speed_limit is not None:
-            check_range("speed_limit", self.speed_limit, 0.0, None, lo_open=True)
+        check_optional_range("speed_limit", self.speed_limit, 0.0, None, lo_open=True)
         check_choice("wall_penetration", self.wall_penetration, ("on", "off"))
         check_choice("on_escape", self.on_escape, ("remove", "stop"))
         check_range("escape_burst", self.escape_burst, 0, None)
         check_range("escape_warn_fraction", self.escape_warn_fraction, 0.0, 1.0)
-        if self.domain_margin is not None:
-            check_range("domain_margin", self.domain_margin, 0.0, None)
+        check_optional_range("domain_margin", self.domain_margin, 0.0, None)
         check_range("contact_stiffness", self.contact_stiffness, 0.0, 100.0, lo_open=True)
         check_range("contact_damping", self.contact_damping, 0.0, 2.0)
         check_range("friction_mu", self.friction_mu, 0.0, 2.0)

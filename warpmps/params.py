@@ -87,7 +87,7 @@ def allowed_text(checks) -> str:
     parameter checked twice, e.g. by a base class and by its scene, shows the tighter bounds)."""
     ranges = [c[1:] for c in checks if c[0] == "range"]
     choices = [c[1] for c in checks if c[0] == "choice"]
-    parts = []
+    parts = ["None"] if any(c[0] == "none" for c in checks) else []
     if ranges:
         lo, hi, lo_open, hi_open = None, None, False, False
         for a, b, ao, bo in ranges:
@@ -98,6 +98,8 @@ def allowed_text(checks) -> str:
         parts.append(range_text(lo, hi, lo_open, hi_open))
     for ch in dict.fromkeys(choices):
         parts.append(", ".join(map(repr, ch)))
+    if parts[:1] == ["None"] and len(parts) > 1:  # "None or [0, inf)"
+        return "None or " + "; ".join(parts[1:])
     return "; ".join(parts)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import check_range
+from ..config import check_optional_range, check_range
 from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "quasi-2D dam break (column a x 2a, tank 4a); surge front vs Martin & Moyce"
@@ -44,8 +44,7 @@ class Params:
         check_range("column_width", self.column_width, 0.0, None, lo_open=True)
         check_range("d0", self.d0, 0.0, self.column_width / 4.0, lo_open=True)
         check_range("slab_layers", self.slab_layers, 1, 1000)
-        if self.width is not None:
-            check_range("width", self.width, 4 * self.d0, None)
+        check_optional_range("width", self.width, 4 * self.d0, None)
         check_range("tank_height_ratio", self.tank_height_ratio, 2.0, 10.0)
 
 

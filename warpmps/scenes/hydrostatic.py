@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import ConfigError, check_choice, check_range
+from ..config import ConfigError, check_choice, check_optional_range, check_range
 from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "water at rest in a tank; probe pressure vs rho g h, free-surface height"
@@ -71,11 +71,10 @@ class Params:
             check_range("probe_depths", h, 0.0, self.depth, lo_open=True, hi_open=True)
         check_range("settle_time", self.settle_time, 0.0, None)
         check_choice("probe_kernel", self.probe_kernel, ("wendland", "mps"))
-        if self.probe_radius is not None:
-            if self.probe_kernel != "wendland":
-                raise ConfigError(f"probe_radius = {self.probe_radius!r} is a sensor radius: allowed only with probe_kernel = 'wendland' "
-                                  f"(probe_kernel = {self.probe_kernel!r} uses eq. 7's r_e)")
-            check_range("probe_radius", self.probe_radius, self.d0, self.depth)
+        if self.probe_radius is not None and self.probe_kernel != "wendland":
+            raise ConfigError(f"probe_radius = {self.probe_radius!r} is a sensor radius: allowed only with probe_kernel = 'wendland' "
+                              f"(probe_kernel = {self.probe_kernel!r} uses eq. 7's r_e)")
+        check_optional_range("probe_radius", self.probe_radius, self.d0, self.depth)
 
 
 SOLVER_DEFAULTS = {"gravity_ramp": 0.2, "pressure_gradient": "symmetric", "artificial_viscosity": 0.4}
