@@ -9,12 +9,15 @@
 #   PHASE=sweep issue 21: the worked sweep, SEEDS (16) seeds at each of CLEARANCES (1.5,1.7,1.9), batched (--batch auto)
 #   PHASE=raft  issue 22: 2,000 logs against 28 big ones, one address a body (R = 1) against the partial sums
 #   PHASE=peer  issue 22: PySPH's OpenCL backend against warpmps at the block's sizes (carry .peer too)
+# PHASE may list several phases (run in that order, each appending to $OUT/runs.txt).
 # Each command has its own timeout, so that a phase cut short keeps what it measured.
 set -u
 OUT=${OUT:-out/gpu}
 mkdir -p "$OUT"
 { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader; python3 -c "import warp; print('warp', warp.config.version)"; date -u; } >> "$OUT/env.txt" 2>&1
-case ${PHASE:-a18} in
+for phase in ${PHASE:-a18}; do  # PHASE may name several, run in turn: PHASE="a18 b22"
+echo "phase $phase $(date -u +%T)" >> "$OUT/runs.txt"
+case $phase in
   a18)
     VERSIONS="before=.before after=.after18" T_RUN=${T_RUN:-120} OUT=$OUT/a18 bash benchmarks/gpu_before_after.sh > "$OUT/a18.log" 2>&1
     ;;
@@ -70,4 +73,5 @@ case ${PHASE:-a18} in
     echo "ens rc=$?" >> "$OUT/runs.txt"
     ;;
 esac
+done
 cat "$OUT/runs.txt" 2>/dev/null
