@@ -31,6 +31,10 @@ case $phase in
         --out "$OUT/b22_run_$label" >> "$OUT/b22_$label.log" 2>&1
       echo "$label bridge_run rc=$?" >> "$OUT/runs.txt"
     done
+    # time to solution: the same 10 s at courant_sound 0.4 (half the steps; docs/stability.md "How large a step")
+    timeout 150 python3 benchmarks/bridge_run.py --device cuda --duration ${T_BRIDGE:-10} --set courant_sound=0.4 \
+      --out "$OUT/b22_run_head_c04" >> "$OUT/b22_head_c04.log" 2>&1
+    echo "head bridge_run courant_sound=0.4 rc=$?" >> "$OUT/runs.txt"
     # the interval-averaged deck force's stage (sum_deck_force) against the rest of the step
     timeout 100 python3 benchmarks/throughput.py --device cuda --case bridge --steps 200 --stages --set deck_force_average=interval \
       --label head_force_interval --json "$OUT/b22_throughput.json" >> "$OUT/b22_head.log" 2>&1

@@ -81,6 +81,43 @@ def test_dam_break_front(device):
     assert np.all(np.diff(f) >= -0.5 * sim.model.d0)
 
 
+def test_dam_break_front_at_the_sound_number_bound(device):
+    """The largest accepted step, courant_sound = SOUND_COURANT_BOUND (0.5, 2.5x the default's
+    step), meets the same bound as the default run: RMS relative error of the front <= 10 % at the
+    CI resolution. Measured on the CPU (docs/stability.md, "How large a step"): RMS 0.091 at 0.5
+    against 0.095 at 0.2; 0.090 at 1.0, 0.106 at 2.0, 0.383 at 3.0 (water lost)."""
+    from warpmps.config import SOUND_COURANT_BOUND
+
+    sim = warpmps.Simulation("dam_break", device=device, courant_sound=SOUND_COURANT_BOUND)
+    sim.run()
+    T, zs, ze, rel, rms = dam_break_front_error(sim.series_array("time"), sim.series_array("front_position"), sim.attrs["column_width"])
+    assert rms <= 0.10, f"RMS {rms:.3f} at courant_sound {SOUND_COURANT_BOUND}; Z_sim {zs} vs Z_exp {ze}"
+    # the step is the sound limit's, C d0 / c, throughout (steps shortened to land on output times
+    # add a few: 1,920 measured against 1,901 = T c / (C d0))
+    dt_sound = SOUND_COURANT_BOUND * sim.model.d0 / sim.model.sound_speed
+    assert sim.steps <= 1.02 * sim.case.run.duration / dt_sound
+
+
+def test_still_water_at_the_sound_number_bound(device):
+    """Still water at courant_sound = SOUND_COURANT_BOUND stays still, as at the default: after
+    settling every water particle is slower than 5 % of sqrt(g H), and the probe means of
+    1.0-1.5 s and 1.5-2.0 s differ by at most 3 % of rho g h (the bounds and their reasons of
+    test_hydrostatic). Measured on the CPU: 0.041 m/s against the bound 0.070 m/s, drift 1.1 % /
+    1.3 %; at courant_sound 1.5 the water moves at 0.22 m/s (docs/stability.md)."""
+    from warpmps.config import SOUND_COURANT_BOUND
+
+    sim = warpmps.Simulation("hydrostatic", device=device, courant_sound=SOUND_COURANT_BOUND)
+    sim.run()
+    t = sim.series_array("time")
+    bound = 0.05 * np.sqrt(9.81 * sim.attrs["still_water_depth"])
+    u = sim.series_array("max_speed")[t > sim.case.scene.settle_time]
+    assert np.all(u < bound), f"max speed {u.max():.4f} m/s >= {bound:.4f} m/s"
+    _, early, exact, _ = hydrostatic_error(sim, (1.0, 1.5))
+    _, late, _, _ = hydrostatic_error(sim, (1.5, 2.0))
+    drift = np.abs(late - early) / exact
+    assert np.all(drift <= 0.03), f"probe means {early} Pa (1.0-1.5 s) vs {late} Pa (1.5-2.0 s): drift {drift}"
+
+
 # the CI-sized floating log: 0.6 m trunk, 0.2 m (4 particles) across, no roots, in a 1.0 x 0.5 m tank
 # of water 0.35 m deep (d0 = 0.05 m, about 5,100 particles); released with 30 % of its diameter
 # under water, damped until 1 s, free until 2.5 s

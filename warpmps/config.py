@@ -20,9 +20,12 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-# Largest fixed time step accepted, as a multiple of d0 / c: explicit pressure is stable for
-# dt <= C d0 / c with C about 0.1-0.25 (BRIEF section 3); beyond 0.25 we refuse.
-SOUND_COURANT_BOUND = 0.25
+# Largest sound-speed number accepted (courant_sound, and a fixed dt as a multiple of d0 / c). The
+# brief (section 3) gives C about 0.1-0.25 for explicit pressure; measured here (2026-12-17,
+# benchmarks/sound_courant.py, docs/stability.md "How large a step"): the dam break, still water
+# and bridge_small keep their errors up to C = 1.0, still water starts to move at 1.5 and the dam
+# break loses water at 3.0. The bound is half the largest value every case passed.
+SOUND_COURANT_BOUND = 0.5
 
 
 class ConfigError(ValueError):
@@ -260,7 +263,7 @@ class SolverConfig:
         restitution: restitution coefficient of the collision model.
         dt_mode: time step from the stability limits (adaptive), or fixed at dt. With
             ``"adaptive"`` dt follows the CFL, sound-speed and viscous limits, on the device.
-        dt [s]: the fixed time step; None, or > 0 and at most 0.25 d0 / c. Required with
+        dt [s]: the fixed time step; None, or > 0 and at most 0.5 d0 / c. Required with
             dt_mode="fixed".
         courant: flow-speed CFL number, dt <= courant d0 / u_max.
         courant_sound: sound-speed number, dt <= courant_sound d0 / c.
@@ -403,13 +406,13 @@ class SolverConfig:
         check_choice("neighbor_rebuild", self.neighbor_rebuild, ("every_step", "when_moved"))
 
     def check_time_step(self, d0: float, sound_speed: float):
-        """Reject a fixed dt above the stability bound 0.25 d0 / c."""
+        """Reject a fixed dt above the stability bound SOUND_COURANT_BOUND d0 / c."""
         if self.dt_mode == "fixed":
             bound = SOUND_COURANT_BOUND * d0 / sound_speed
             if self.dt > bound * (1.0 + 1e-9):
                 raise ConfigError(
                     f"dt = {self.dt:g} s is above the stability bound: allowed (0, {bound:.6g}] s "
-                    f"(0.25 d0 / c with d0 = {d0:g} m, c = {sound_speed:g} m/s)"
+                    f"({SOUND_COURANT_BOUND:g} d0 / c with d0 = {d0:g} m, c = {sound_speed:g} m/s)"
                 )
 
 

@@ -253,7 +253,7 @@ def _fixed_dt(multiple):
         bound = SOUND_COURANT_BOUND * _D0_DAM / c0
         duration = 0.1 if quick else 0.24
         sim = _run_case(res, "dam_break", device, duration, 0.01, d0=_D0_DAM, dt_mode="fixed", dt=multiple * bound)
-        res.note = f"dt = {multiple:g} x 0.25 d0 / c = {multiple * bound:.4g} s"
+        res.note = f"dt = {multiple:g} x {SOUND_COURANT_BOUND:g} d0 / c = {multiple * bound:.4g} s"
         if sim is None:
             res.note += "; refused by make_case, no model built"
     return run
@@ -401,7 +401,7 @@ def _overlap(res, device, quick):
 CASES = [
     ("sound_speed_10x", "dam break (a/d0 = 4) with 10x the case's sound speed; dt adapts (0.2 d0 / c)", "stable or stopped", _dam_break_c(10.0)),
     ("sound_speed_100x", "dam break (a/d0 = 4) with 100x the case's sound speed; dt adapts", "stable or stopped", _dam_break_c(100.0)),
-    ("fixed_dt_at_bound", "dam break (a/d0 = 4), dt_mode = fixed at the bound dt = 0.25 d0 / c", "stable or stopped", _fixed_dt(1.0)),
+    ("fixed_dt_at_bound", f"dam break (a/d0 = 4), dt_mode = fixed at the bound dt = {SOUND_COURANT_BOUND:g} d0 / c", "stable or stopped", _fixed_dt(1.0)),
     ("fixed_dt_beyond_bound", "dam break, dt_mode = fixed at 2x the bound: refused before work", "rejected: ConfigError", _fixed_dt(2.0)),
     ("log_sg_0.1", "floating_log (d0 = 0.1 m, 0.6 m trunk) with specific gravity 0.1, released 30 % under", "stable or stopped", _floating(0.1)),
     ("log_sg_1.5", "floating_log with specific gravity 1.5, released 30 % under: sinks", "stable or stopped", _floating(1.5)),
