@@ -1,7 +1,7 @@
 """Where the explicit pressure actually goes unstable, and what a larger step costs in accuracy.
 
-The solver refuses courant_sound above SOUND_COURANT_BOUND = 0.25 (dt <= C d0 / c, the brief's
-0.1-0.25). This study lifts that bound for itself only (``--bound``) and runs the validation
+The solver refuses courant_sound above SOUND_COURANT_BOUND (dt <= C d0 / c; the brief gives
+0.1-0.25, and the bound was 0.25 until this study set it to 0.5). This study lifts that bound for itself only (``--bound``) and runs the validation
 cases at several C, so that a larger step can be argued from measurements (issue 22, "time to
 solution"):
 
@@ -89,8 +89,8 @@ def main():
     ap.add_argument("--courant", type=float, nargs="+", default=[0.2, 0.25, 0.3, 0.4, 0.5])
     ap.add_argument("--cases", nargs="+", default=["dam_break", "hydrostatic", "bridge_small"])
     ap.add_argument("--bridge-duration", type=float, default=1.0)
-    ap.add_argument("--dt-max", type=float, default=None, help="dt_max (s) of bridge_small and hydrostatic (their default 1 ms caps dt above C = 0.28 and 0.8)")
-    ap.add_argument("--bound", type=float, default=1.0, help="the bound on courant_sound for this study (the solver's: 0.25)")
+    ap.add_argument("--dt-max", type=float, default=None, help="dt_max (s) of bridge_small and hydrostatic (their default 1 ms caps dt above C = 0.28 and 0.99)")
+    ap.add_argument("--bound", type=float, default=1.0, help="the bound on courant_sound for this study (the solver's: SOUND_COURANT_BOUND)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     warpmps.config.SOUND_COURANT_BOUND = a.bound  # this process only: the study looks past the solver's bound

@@ -92,10 +92,14 @@ def test_dam_break_front_at_the_sound_number_bound(device):
     sim.run()
     T, zs, ze, rel, rms = dam_break_front_error(sim.series_array("time"), sim.series_array("front_position"), sim.attrs["column_width"])
     assert rms <= 0.10, f"RMS {rms:.3f} at courant_sound {SOUND_COURANT_BOUND}; Z_sim {zs} vs Z_exp {ze}"
-    # the step is the sound limit's, C d0 / c, throughout (steps shortened to land on output times
-    # add a few: 1,920 measured against 1,901 = T c / (C d0))
+    # the step is the sound limit's, dt = C d0 / c, throughout: each output interval takes
+    # ceil(interval / dt) steps, the last one shortened to land on the output time (kernels/timestep.py):
+    # 96 x 20 = 1,920, as measured. Two steps of slack for the float32 clock landing on an output time.
     dt_sound = SOUND_COURANT_BOUND * sim.model.d0 / sim.model.sound_speed
-    assert sim.steps <= 1.02 * sim.case.run.duration / dt_sound
+    run = sim.case.run
+    outputs = round(run.duration / run.output_interval)
+    expected = outputs * int(np.ceil(run.output_interval / dt_sound - 1e-6))
+    assert abs(sim.steps - expected) <= 2, f"{sim.steps} steps, expected {expected} at dt = {dt_sound:.4g} s"
 
 
 def test_still_water_at_the_sound_number_bound(device):

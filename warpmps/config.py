@@ -22,9 +22,10 @@ import numpy as np
 
 # Largest sound-speed number accepted (courant_sound, and a fixed dt as a multiple of d0 / c). The
 # brief (section 3) gives C about 0.1-0.25 for explicit pressure; measured here (2026-12-17,
-# benchmarks/sound_courant.py, docs/stability.md "How large a step"): the dam break, still water
-# and bridge_small keep their errors up to C = 1.0, still water starts to move at 1.5 and the dam
-# break loses water at 3.0. The bound is half the largest value every case passed.
+# benchmarks/sound_courant.py, docs/stability.md "How large a step"): the dam break and still
+# water keep their errors up to C = 1.0, still water starts to move at 1.5 and the dam break fails
+# its bound from 2.0; bridge_small passed up to 0.6, the largest it was run at. The bound is half
+# the largest value the two validation cases passed.
 SOUND_COURANT_BOUND = 0.5
 
 
@@ -406,9 +407,11 @@ class SolverConfig:
         check_choice("neighbor_rebuild", self.neighbor_rebuild, ("every_step", "when_moved"))
 
     def check_time_step(self, d0: float, sound_speed: float):
-        """Reject a fixed dt above the stability bound SOUND_COURANT_BOUND d0 / c."""
+        """Reject a fixed dt above the stability bound SOUND_COURANT_BOUND d0 / c (the bound is
+        recorded for :func:`warpmps.parameters` whatever the mode)."""
+        bound = SOUND_COURANT_BOUND * d0 / sound_speed
+        _record("dt", ("range", 0.0, bound, True, False))
         if self.dt_mode == "fixed":
-            bound = SOUND_COURANT_BOUND * d0 / sound_speed
             if self.dt > bound * (1.0 + 1e-9):
                 raise ConfigError(
                     f"dt = {self.dt:g} s is above the stability bound: allowed (0, {bound:.6g}] s "
