@@ -25,13 +25,16 @@ import math
 import time
 
 import numpy as np
+import warp as wp
 
 import warpmps
 import warpmps.config
 from warpmps.validation import dam_break_front_error, hydrostatic_error
 
 
-def _run(case, device, C, **kw):
+def _run(case, device, C, dt_max=None, **kw):
+    if dt_max is not None:
+        kw["dt_max"] = dt_max
     sim = warpmps.Simulation(case, device=device, courant_sound=C, **kw)
     t0 = time.perf_counter()
     trip = sim.run(raise_on_trip=False)
@@ -52,7 +55,7 @@ def dam_break(device, C):
 
 
 def hydrostatic(device, C, dt_max=None):
-    sim, out = _run("hydrostatic", device, C, **({} if dt_max is None else {"dt_max": dt_max}))
+    sim, out = _run("hydrostatic", device, C, dt_max)
     if not out["trip"]:
         _, early, exact, rel_early = hydrostatic_error(sim, (1.0, 1.5))
         _, late, _, rel_late = hydrostatic_error(sim, (1.5, 2.0))
@@ -67,19 +70,15 @@ def hydrostatic(device, C, dt_max=None):
 
 
 def bridge_small(device, C, duration, dt_max=None):
-    kw = {"duration": duration} if dt_max is None else {"duration": duration, "dt_max": dt_max}
-    sim, out = _run("bridge_small", device, C, **kw)
+    sim, out = _run("bridge_small", device, C, dt_max, duration=duration)
     for name in ("mass_balance", "discharge", "froude", "level_upstream", "level_downstream", "particles_escaped", "deck_force"):
         if name in sim.series:
             a = np.asarray(sim.series[name], np.float64)
             if a.ndim == 1 and a.size:
                 out[f"{name}_last"] = float(a[-1])
                 out[f"{name}_absmax"] = float(np.abs(a).max())
-    try:
-        fates = list(sim.fates())
-        out["fates"] = {f: fates.count(f) for f in set(fates)}
-    except Exception as e:  # noqa: BLE001  (no log released yet)
-        out["fates"] = str(e)
+    fates = list(sim.fates())  # before the first release: all "not released" (with a warning)
+    out["fates"] = {f: fates.count(f) for f in set(fates)}
     return out
 
 
@@ -102,7 +101,7 @@ def main():
                 row = hydrostatic(a.device, C, a.dt_max)
             else:
                 row = bridge_small(a.device, C, a.bridge_duration, a.dt_max)
-            row.update({"device": a.device, "warp": warpmps.__dict__.get("wp_version", None) or __import__("warp").config.version,
+            row.update({"device": a.device, "warp": wp.config.version,
                         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())})
             line = json.dumps(row)
             print(line, flush=True)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import warpmps
+from warpmps.config import SOUND_COURANT_BOUND
 from warpmps.validation import dam_break_front_error, hydrostatic_error
 
 from support import dam_break_ci
@@ -16,17 +17,36 @@ def run_hydrostatic(device):
     return sim, x0
 
 
+def assert_still(sim):
+    """Still water stays still: after settling (1.5 s), every water particle is slower than 5 % of
+    sqrt(g H), the speed scale of a disturbance of the column (docs/validation.md)."""
+    t = sim.series_array("time")
+    bound = 0.05 * np.sqrt(9.81 * sim.attrs["still_water_depth"])
+    u = sim.series_array("max_speed")[t > sim.case.scene.settle_time]
+    assert np.all(u < bound), f"max speed {u.max():.4f} m/s >= {bound:.4f} m/s"
+
+
+def assert_steady(sim):
+    """The probe pressures hold steady over the last second: the means over 1.0-1.5 s and
+    1.5-2.0 s differ by at most 3 % of rho g h. Measured with the case's 3 d0 sensors on two
+    round-off paths of the lattice's rearrangement (CPU, courant_sound 0.2 and 0.19): 0.44 % /
+    0.63 % and 1.58 % / 1.30 % at 0.1 / 0.15 m; 3 % is about twice the larger. Eq. 7's probes
+    drifted 0.88 % / 6.55 % and 2.42 % / 0.22 % on the same paths (docs/validation.md,
+    "Hydrostatic"; docs/runs/2026-12-17/hydrostatic_probes/paths.log). The CUDA path is not yet
+    measured with the sensors. Their level is not asserted here: it reads 3-8 % low on the
+    undamped run, depending on the path; test_hydrostatic_pressure checks the level at the
+    model's equilibrium."""
+    _, early, exact, _ = hydrostatic_error(sim, (1.0, 1.5))
+    _, late, _, _ = hydrostatic_error(sim, (1.5, 2.0))
+    drift = np.abs(late - early) / exact
+    assert np.all(drift <= 0.03), f"probe means {early} Pa (1.0-1.5 s) vs {late} Pa (1.5-2.0 s): drift {drift}"
+
+
 def test_hydrostatic(device):
     """Still water stays still: the case as it is (undamped after the gravity ramp, 2 s)."""
     sim, x0 = run_hydrostatic(device)
-    t = sim.series_array("time")
-    t_free = sim.case.scene.settle_time
-    # still water stays still: after settling (1.5 s), every water particle is slower than 5 % of
-    # sqrt(g H), the speed scale of a disturbance of the column (docs/validation.md)
+    assert_still(sim)
     H = sim.attrs["still_water_depth"]
-    bound = 0.05 * np.sqrt(9.81 * H)
-    u = sim.series_array("max_speed")
-    assert np.all(u[t > t_free] < bound), f"max speed {u[t > t_free].max():.4f} m/s >= {bound:.4f} m/s"
     # no particle crosses a wall: all water stays inside the tank's inner box
     x = sim.positions("fluid")
     L, W = sim.attrs["tank_length"], sim.attrs["tank_width"]
@@ -36,18 +56,7 @@ def test_hydrostatic(device):
     # the free surface settles at the still-water depth (volume method, within one particle)
     h = sim.series_array("free_surface_height")[-1]
     assert abs(h - H) < sim.model.d0
-    # the probe pressures hold steady over the last second: the means over 1.0-1.5 s and
-    # 1.5-2.0 s differ by at most 3 % of rho g h. Measured with the case's 3 d0 sensors on two
-    # round-off paths of the lattice's rearrangement (CPU, courant_sound 0.2 and 0.19): 0.44 % /
-    # 0.63 % and 1.58 % / 1.30 % at 0.1 / 0.15 m; 3 % is about twice the larger. Eq. 7's probes
-    # drifted 0.88 % / 6.55 % and 2.42 % / 0.22 % on the same paths (docs/validation.md,
-    # "Hydrostatic"; docs/runs/2026-12-17/hydrostatic_probes/paths.log). The CUDA path is not yet
-    # measured with the sensors. Their level is not asserted here: it reads 3-8 % low on this
-    # undamped run, depending on the path; the level is checked at the model's equilibrium below.
-    _, early, exact, _ = hydrostatic_error(sim, (1.0, 1.5))
-    _, late, _, _ = hydrostatic_error(sim, (1.5, 2.0))
-    drift = np.abs(late - early) / exact
-    assert np.all(drift <= 0.03), f"probe means {early} Pa (1.0-1.5 s) vs {late} Pa (1.5-2.0 s): drift {drift}"
+    assert_steady(sim)
 
 
 def test_hydrostatic_pressure(device):
@@ -86,8 +95,6 @@ def test_dam_break_front_at_the_sound_number_bound(device):
     step), meets the same bound as the default run: RMS relative error of the front <= 10 % at the
     CI resolution. Measured on the CPU (docs/stability.md, "How large a step"): RMS 0.091 at 0.5
     against 0.095 at 0.2; 0.090 at 1.0, 0.106 at 2.0, 0.383 at 3.0 (water lost)."""
-    from warpmps.config import SOUND_COURANT_BOUND
-
     sim = warpmps.Simulation("dam_break", device=device, courant_sound=SOUND_COURANT_BOUND)
     sim.run()
     T, zs, ze, rel, rms = dam_break_front_error(sim.series_array("time"), sim.series_array("front_position"), sim.attrs["column_width"])
@@ -108,18 +115,10 @@ def test_still_water_at_the_sound_number_bound(device):
     1.0-1.5 s and 1.5-2.0 s differ by at most 3 % of rho g h (the bounds and their reasons of
     test_hydrostatic). Measured on the CPU: 0.041 m/s against the bound 0.070 m/s, drift 1.1 % /
     1.3 %; at courant_sound 1.5 the water moves at 0.22 m/s (docs/stability.md)."""
-    from warpmps.config import SOUND_COURANT_BOUND
-
     sim = warpmps.Simulation("hydrostatic", device=device, courant_sound=SOUND_COURANT_BOUND)
     sim.run()
-    t = sim.series_array("time")
-    bound = 0.05 * np.sqrt(9.81 * sim.attrs["still_water_depth"])
-    u = sim.series_array("max_speed")[t > sim.case.scene.settle_time]
-    assert np.all(u < bound), f"max speed {u.max():.4f} m/s >= {bound:.4f} m/s"
-    _, early, exact, _ = hydrostatic_error(sim, (1.0, 1.5))
-    _, late, _, _ = hydrostatic_error(sim, (1.5, 2.0))
-    drift = np.abs(late - early) / exact
-    assert np.all(drift <= 0.03), f"probe means {early} Pa (1.0-1.5 s) vs {late} Pa (1.5-2.0 s): drift {drift}"
+    assert_still(sim)
+    assert_steady(sim)
 
 
 # the CI-sized floating log: 0.6 m trunk, 0.2 m (4 particles) across, no roots, in a 1.0 x 0.5 m tank
