@@ -11,6 +11,11 @@ times M: 32 bridge runs of 10 s one after another would not fit in one device ca
 alone and in the batch must take the same steps (the batch's clock is exact); the largest
 position difference by particle id is reported (round-off, grown over the run). Kernels are
 compiled before any timing (a short warm run of one member and of a batch of two).
+
+``--max-wall S`` stops the batch after S wall seconds (at an output time) and records how far it
+got (``batch_time_reached``), so that a device call that would run out keeps a measured rate; the
+members alone are then compared at that time (``--alone-first`` runs them before the batch). The
+batch prints a line every simulated second.
 """
 
 from __future__ import annotations
@@ -38,6 +43,8 @@ def main(argv=None):
     p.add_argument("--device", default="cuda")
     p.add_argument("--json", default=None)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a case override for every member")
+    p.add_argument("--max-wall", type=float, default=None, help="stop the batch after this many wall seconds (at an output time)")
+    p.add_argument("--alone-first", action="store_true", help="run the members alone before the batch (their times survive a cut call)")
     a = p.parse_args(argv)
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
     import warp as wp
@@ -75,20 +82,44 @@ def main(argv=None):
     out["batch_capacity"] = batch.model.capacity
     out["batch_grid_dim"] = batch.model.solver_config.grid_dim
     print(f"batch of {a.members} built in {out['batch_build_s']:.1f} s ({batch.model.capacity} slots, grid {out['batch_grid_dim']}^3)", flush=True)
-    t0 = time.perf_counter()
-    trips = batch.run(a.duration)
-    wp.synchronize_device(a.device)
-    out["batch_run_s"] = time.perf_counter() - t0
-    out["batch_steps"] = batch.steps
-    out["batch_trips"] = [None if t is None else str(t) for t in trips]
-    parts = [s.particle_count for s in batch.members]
-    out["batch_particles_end"] = parts
-    out["batch_particle_steps_per_s"] = float(np.mean(parts)) * a.members * batch.steps / out["batch_run_s"]
-    print(f"batch: {out['batch_run_s']:.1f} s for {a.members} members x {a.duration} s ({batch.steps} steps), "
-          f"{out['batch_particle_steps_per_s']:.3g} particle-steps/s; tripped: {sum(t is not None for t in trips)}", flush=True)
-    dump()
+    class OutOfTime(Exception):
+        pass
 
-    alone = []
+    start = [0.0]
+    last_print = [0.0]
+
+    def on_output(k, sim):
+        if k != 0:
+            return
+        if sim.time - last_print[0] >= 1.0 - 1e-9:
+            last_print[0] = sim.time
+            print(f"batch t = {sim.time:.2f} s, wall {time.perf_counter() - start[0]:.1f} s", flush=True)
+        if a.max_wall is not None and time.perf_counter() - start[0] > a.max_wall:
+            raise OutOfTime()
+
+    def run_batch():
+        start[0] = time.perf_counter()
+        try:
+            trips = batch.run(a.duration, on_output=on_output)
+        except OutOfTime:
+            trips = [None] * a.members
+            print(f"batch stopped at t = {batch.time:.3f} s: --max-wall {a.max_wall} s reached", flush=True)
+        wp.synchronize_device(a.device)
+        out["batch_run_s"] = time.perf_counter() - start[0]
+        out["batch_time_reached"] = float(batch.time)
+        out["batch_steps"] = batch.steps
+        out["batch_trips"] = [None if t is None else str(t) for t in trips]
+        parts = [s.particle_count for s in batch.members]
+        out["batch_particles_end"] = parts
+        out["batch_particle_steps_per_s"] = float(np.mean(parts)) * a.members * batch.steps / out["batch_run_s"]
+        print(f"batch: {out['batch_run_s']:.1f} s for {a.members} members x {batch.time:.3g} s ({batch.steps} steps), "
+              f"{out['batch_particle_steps_per_s']:.3g} particle-steps/s; tripped: {sum(t is not None for t in trips)}", flush=True)
+        dump()
+
+    if not a.alone_first:
+        run_batch()
+
+    alone, alone_sims = [], []
     for s in range(min(a.alone, a.members)):
         t0 = time.perf_counter()
         sim = warpmps.Simulation(a.case, device=a.device, seed=s, **over)
@@ -96,27 +127,38 @@ def main(argv=None):
         trip = sim.run(a.duration, raise_on_trip=False)
         wp.synchronize_device(a.device)
         t2 = time.perf_counter()
-        ids_a, x_a = _positions(sim)
-        ids_b, x_b = _positions(batch.members[s])
-        same_ids = bool(np.array_equal(ids_a, ids_b))
-        entry = {"seed": s, "build_s": t1 - t0, "run_s": t2 - t1, "steps": sim.steps, "batch_steps": batch.members[s].steps,
-                 "tripped": trip is not None, "same_particles": same_ids,
-                 "max_dx_m": float(np.max(np.linalg.norm(x_a - x_b, axis=1))) if same_ids else None,
+        entry = {"seed": s, "build_s": t1 - t0, "run_s": t2 - t1, "steps": sim.steps, "tripped": trip is not None,
                  "particle_steps_per_s": sim.particle_count * sim.steps / (t2 - t1)}
         alone.append(entry)
-        print(f"alone seed {s}: build {entry['build_s']:.1f} s, run {entry['run_s']:.1f} s, steps {sim.steps} (batch {entry['batch_steps']}), "
-              f"max |dx| {entry['max_dx_m']}", flush=True)
+        alone_sims.append(sim)
+        print(f"alone seed {s}: build {entry['build_s']:.1f} s, run {entry['run_s']:.1f} s, steps {sim.steps}", flush=True)
         out["alone"] = alone
         dump()
+    if a.alone_first:
+        run_batch()
+    complete = out["batch_time_reached"] >= a.duration - 1e-9
+    for entry, sim in zip(alone, alone_sims):  # the same member alone and in the batch (only when the batch ran the whole duration)
+        member = batch.members[entry["seed"]]
+        entry["batch_steps"] = member.steps
+        if complete:
+            ids_a, x_a = _positions(sim)
+            ids_b, x_b = _positions(member)
+            entry["same_particles"] = bool(np.array_equal(ids_a, ids_b))
+            entry["max_dx_m"] = float(np.max(np.linalg.norm(x_a - x_b, axis=1))) if entry["same_particles"] else None
+            print(f"seed {entry['seed']}: steps alone {entry['steps']}, in the batch {member.steps}; max |dx| {entry['max_dx_m']}", flush=True)
+    dump()
     if alone:
         per = float(np.mean([e["build_s"] + e["run_s"] for e in alone]))
         out["one_after_another_s_estimate"] = per * a.members
-        out["batched_s"] = out["batch_build_s"] + out["batch_run_s"]
+        run_s = out["batch_run_s"]
+        if not complete:  # extrapolated from the simulated time the batch reached (labelled as such)
+            run_s *= a.duration / max(out["batch_time_reached"], 1e-12)
+            out["batched_s_extrapolated_from_t"] = out["batch_time_reached"]
+        out["batched_s"] = out["batch_build_s"] + run_s
         out["speedup"] = out["one_after_another_s_estimate"] / out["batched_s"]
         print(f"{a.members} members: one after another ~{out['one_after_another_s_estimate']:.0f} s ({per:.1f} s each, measured on "
-              f"{len(alone)}), batched {out['batched_s']:.0f} s: {out['speedup']:.2f}x", flush=True)
+              f"{len(alone)}), batched {out['batched_s']:.0f} s{'' if complete else ' (extrapolated)'}: {out['speedup']:.2f}x", flush=True)
     dump()
-
 
 if __name__ == "__main__":
     main()

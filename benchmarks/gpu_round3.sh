@@ -5,7 +5,8 @@
 #   PHASE=b22   issue 22: the bridge before this round (.before22) and now: stage table, 10 s runs
 #   PHASE=tests the CUDA variants of the test suite, the CPU/CUDA agreement record, cold start
 #   PHASE=ens   issue 21: members one after another against worker processes on one GPU
-#   PHASE=batch issue 21: MEMBERS (32) members of CASE (bridge) batched against ALONE (1) of them alone, DURATION (10) s
+#   PHASE=batch issue 21: MEMBERS (32) members of CASE (bridge) batched against ALONE (1) of them alone (run first), DURATION (10) s;
+#               the batch stops after BATCH_WALL (400) s and records how far it got
 #   PHASE=sweep issue 21: the worked sweep, SEEDS (16) seeds at each of CLEARANCES (1.5,1.7,1.9), batched (--batch auto)
 #   PHASE=raft  issue 22: 2,000 logs against 28 big ones, one address a body (R = 1) against the partial sums
 #   PHASE=peer  issue 22: PySPH's OpenCL backend against warpmps at the block's sizes (carry .peer too)
@@ -59,7 +60,7 @@ case $phase in
     ;;
   batch)
     timeout ${T_BATCH:-560} python3 benchmarks/batch_gpu.py --case ${CASE:-bridge} --members ${MEMBERS:-32} --duration ${DURATION:-10} \
-      --alone ${ALONE:-1} --json "$OUT/batch_${MEMBERS:-32}.json" > "$OUT/batch_${MEMBERS:-32}.log" 2>&1
+      --alone ${ALONE:-1} --alone-first --max-wall ${BATCH_WALL:-400} --json "$OUT/batch_${MEMBERS:-32}.json" > "$OUT/batch_${MEMBERS:-32}.log" 2>&1
     echo "batch rc=$?" >> "$OUT/runs.txt"
     ;;
   sweep)
