@@ -1,6 +1,6 @@
 """Record (or check) SHA-256 hashes of the CPU state after a few steps of each built-in case.
 
-    python benchmarks/step_hashes.py --write tests/data/step_hashes.json   # record
+    python benchmarks/step_hashes.py --write tests/data/step_hashes.json   # record (this CPU's hashes)
     python benchmarks/step_hashes.py                                        # compare with the record
 
 The guard for refactors of the step (issue 18): a change that must not alter results keeps every
@@ -8,6 +8,11 @@ hash; tests/test_step_hashes.py compares them. Each case runs at a small size fo
 to pass through every stage it has (bodies, contacts, emitters); the variants cover the other
 options of the step (standard gradient without collisions, Tait with tension and no neighbour
 list). Reordering (every 200 steps) is covered by its own tests.
+
+The record holds the cases (overrides, steps, particles) once and the hashes per CPU signature
+(``sha256``: {signature: {case: hash}}): Warp's CPU code, and so the last bits, depend on the
+instruction set. ``--write`` adds or replaces this CPU's hashes; a CPU's hashes of the same cases
+recorded earlier are kept (record every CPU on the same code, before a change).
 """
 
 from __future__ import annotations
@@ -62,7 +67,12 @@ def state_digest(sim) -> str:
     return h.hexdigest()
 
 
-def run_all(names=None):
+def run_all(names=None, guard=None):
+    """{case[:variant]: overrides, steps, particles, sha256}. guard(solver), when given, is a
+    context manager around the steps yielding a list of findings, stored as "findings" (the tests'
+    capture-safety check, tests/support/capture.py, shares these runs)."""
+    import contextlib
+
     import warpmps
 
     out = {}
@@ -70,8 +80,12 @@ def run_all(names=None):
         if names is not None and key not in names:
             continue
         sim = warpmps.Simulation(key.split(":")[0], device="cpu", **over)
-        sim.step(steps)
+        sim.solver.load_modules()
+        with (guard(sim.solver) if guard is not None else contextlib.nullcontext([])) as findings:
+            sim.step(steps)
         out[key] = {"overrides": over, "steps": steps, "particles": sim.particle_count, "sha256": state_digest(sim)}
+        if guard is not None:
+            out[key]["findings"] = list(findings)
     return out
 
 
@@ -81,26 +95,35 @@ def main():
     ap.add_argument("--check", default=os.path.join(os.path.dirname(__file__), "..", "tests", "data", "step_hashes.json"))
     args = ap.parse_args()
     got = run_all()
+    sig = cpu_signature()
     if args.write:
         import warp as wp
 
+        cases = {k: {f: v for f, v in r.items() if f != "sha256"} for k, r in got.items()}
+        hashes = {sig: {k: r["sha256"] for k, r in got.items()}}
+        if os.path.exists(args.write):
+            with open(args.write) as f:
+                old = json.load(f)
+            if old.get("cases") == cases and old.get("warp") == wp.config.version:  # the same cases: keep the other CPUs' hashes
+                hashes = {**old["sha256"], **hashes}
+            else:
+                print(f"{args.write}: its cases or Warp version differ; the other CPUs' hashes are dropped")
         with open(args.write, "w") as f:
-            json.dump({"cpu": cpu_signature(), "warp": wp.config.version, "cases": got}, f, indent=1, sort_keys=True)
+            json.dump({"warp": wp.config.version, "cases": cases, "sha256": hashes}, f, indent=1, sort_keys=True)
             f.write("\n")
-        print(f"wrote {len(got)} hashes to {args.write}")
+        print(f"wrote {len(got)} hashes of {sig} to {args.write} ({len(hashes)} CPUs recorded)")
         return 0
     with open(args.check) as f:
         record = json.load(f)
-    if record["cpu"] != cpu_signature():
-        print(f"recorded on a CPU with {record['cpu']}, this one has {cpu_signature()}: not comparable bit for bit")
+    if sig not in record["sha256"]:
+        print(f"recorded on CPUs with {sorted(record['sha256'])}, this one has {sig}: not comparable bit for bit")
         return 2
-    want = record["cases"]
-    bad = [k for k in want if got.get(k, {}).get("sha256") != want[k]["sha256"]]
+    want = record["sha256"][sig]
+    bad = [k for k in want if got.get(k, {}).get("sha256") != want[k]]
     for k in bad:
-        print(f"{k}: {got.get(k, {}).get('sha256')} != recorded {want[k]['sha256']}")
+        print(f"{k}: {got.get(k, {}).get('sha256')} != recorded {want[k]}")
     print("all equal" if not bad else f"{len(bad)} of {len(want)} differ")
     return 1 if bad else 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -2,9 +2,13 @@
 tests/data/step_hashes.json (benchmarks/step_hashes.py wrote it; issue 18's guard: a refactor of
 the step that must not change results keeps every hash).
 
-Warp compiles CPU kernels with -march=native, so the record holds bit for bit only on a CPU with
-the same instruction-set features: elsewhere the test is skipped, saying why (re-record there with
-``python benchmarks/step_hashes.py --write tests/data/step_hashes.json`` on the code before a change)."""
+Warp compiles CPU kernels with -march=native, so hashes hold bit for bit only on a CPU with the
+same instruction-set features: the record keeps one set per CPU signature, and on a CPU it does not
+know the test is skipped, saying why (add that CPU's hashes with
+``python benchmarks/step_hashes.py --write tests/data/step_hashes.json`` on the code before a change).
+
+The same runs check that no step allocates, copies to the host or synchronises (what a CUDA graph
+capture of the step forbids; tests/support/capture.py), on any CPU."""
 
 from __future__ import annotations
 
@@ -15,11 +19,57 @@ import pathlib
 import pytest
 import warp as wp
 
+from tests.support.capture import guard_steps
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RECORD = json.loads((ROOT / "tests" / "data" / "step_hashes.json").read_text())
 _spec = importlib.util.spec_from_file_location("step_hashes", ROOT / "benchmarks" / "step_hashes.py")
 step_hashes = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(step_hashes)
+
+
+def _fresh_device_constants():
+    """Forget the per-device constants the pair passes share, so that a step that made one lazily
+    (inside the step, where a graph capture forbids it) is caught by whichever case runs first."""
+    from warpmps.terms import base, neighbors
+
+    neighbors._NO_LIST.clear()
+    base._ZERO_SLACK.clear()
+    base._NO_TRIP.clear()
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Every case of the record, stepped once on the CPU under the capture guard (shared by the tests below)."""
+    _fresh_device_constants()
+    return step_hashes.run_all(guard=guard_steps)
+
+
+def test_no_step_allocates_copies_to_the_host_or_synchronises(runs):
+    """What a CUDA graph capture of the step forbids, for every case and option of the record:
+    a finding names the kind and the line of warpmps code (none expected)."""
+    assert set(runs) == set(step_hashes.VARIANTS)
+    found = {name: sorted(set(r["findings"])) for name, r in runs.items() if r["findings"]}
+    assert not found, found
+
+
+def test_batched_step_is_capture_safe(device):
+    """A batch of two bridge_small members (per-member clocks, emitters, gauges in one step): on the
+    CPU no step allocates, copies to the host or synchronises; on CUDA its steps are captured into
+    graphs and replayed, and both members advance by the same steps."""
+    import warpmps
+    from warpmps.batch import Batch
+
+    _fresh_device_constants()
+    batch = Batch([warpmps.Simulation("bridge_small", device=device, seed=s, feeder_start=0.0, log_count=2) for s in (0, 1)])
+    batch.solver.load_modules()
+    with guard_steps(batch.solver) as found:
+        batch.run(0.01)
+    assert batch.steps > 0 and all(m.steps == batch.steps for m in batch.members)
+    if batch.solver.uses_graphs:
+        assert batch.solver._graphs  # the steps went through captured graphs
+    else:
+        assert not found, sorted(set(found))
 
 
 def test_record_covers_every_built_in_case():
@@ -29,12 +79,13 @@ def test_record_covers_every_built_in_case():
     assert set(warpmps.case_names()) - recorded <= {"dam_break", "bridge"}  # their small variants are recorded
 
 
-@pytest.mark.skipif(RECORD["cpu"] != step_hashes.cpu_signature(),
-                    reason=f"recorded on a CPU with {RECORD['cpu']}; this one has {step_hashes.cpu_signature()} (Warp's -march=native)")
+@pytest.mark.skipif(step_hashes.cpu_signature() not in RECORD["sha256"],
+                    reason=f"recorded on CPUs with {sorted(RECORD['sha256'])}; this one has {step_hashes.cpu_signature()} (Warp's -march=native)")
 @pytest.mark.skipif(RECORD["warp"] != wp.config.version, reason=f"recorded with warp-lang {RECORD['warp']}")
-def test_step_hashes_match_the_record():
-    got = step_hashes.run_all()
+def test_step_hashes_match_the_record(runs):
+    got = runs
     assert set(got) == set(RECORD["cases"])
+    hashes = RECORD["sha256"][step_hashes.cpu_signature()]
     for name, want in RECORD["cases"].items():
         assert got[name]["steps"] == want["steps"] and got[name]["particles"] == want["particles"], name
-        assert got[name]["sha256"] == want["sha256"], f"{name}: the state after {want['steps']} steps changed"
+        assert got[name]["sha256"] == hashes[name], f"{name}: the state after {want['steps']} steps changed"

@@ -23,6 +23,7 @@ from .kernels import common
 from .kernels.timestep import TimestepParams
 from . import ops
 from .state import COUNTERS, N_COUNTERS
+from .terms.base import zero_slack
 from .terms import (body_pressure, clock, collision, contact, damping, escape, friction, grid, guard, integration, neighbors, number_density,
                     pressure, pressure_gradient, pressure_min, rigid, shifting, viscosity, wall_penetration)
 
@@ -177,6 +178,10 @@ class Solver:
                               f"{self.neighbors.radius:.4g} m (about {need:.0f} neighbours per particle): most particles will "
                               f"query the hash grid instead; allowed [0, 1024], use about {int(1.4 * need)} or 0", stacklevel=3)
         self.cell_size = cell_size(model.params, cfg)
+        # the device's shared constants of the pair passes (a disabled list for the grid-only
+        # passes, a zero grid slack), made now: a step must not allocate (CUDA graph capture)
+        neighbors.no_neighbor_list(dev)
+        zero_slack(dev)
 
         ts = TimestepParams()
         ts.fixed = 1 if cfg.dt_mode == "fixed" else 0

@@ -57,7 +57,7 @@ _ZERO_SLACK = {}
 
 def zero_slack(device):
     """A float [1] array holding 0: the grid slack of a pass whose grid was built on its own
-    positions (one per device, made on first use, outside a step)."""
+    positions (one per device, made on first use: the Solver makes it before any step)."""
     key = str(device)
     if key not in _ZERO_SLACK:
         import warp as wp
