@@ -19,7 +19,7 @@ import pathlib
 import pytest
 import warp as wp
 
-from tests.support.capture import guard_steps
+from support.capture import guard_steps
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RECORD = json.loads((ROOT / "tests" / "data" / "step_hashes.json").read_text())
