@@ -13,9 +13,11 @@ position difference by particle id is reported (round-off, grown over the run). 
 compiled before any timing (a short warm run of one member and of a batch of two).
 
 ``--max-wall S`` stops the batch after S wall seconds (at an output time) and records how far it
-got (``batch_time_reached``), so that a device call that would run out keeps a measured rate; the
-members alone are then compared at that time (``--alone-first`` runs them before the batch). The
-batch prints a line every simulated second.
+got (``batch_time_reached``, ``batch_cut``), so that a device call that would run out keeps a
+measured rate: the batched time is then extrapolated linearly in simulated time (labelled, and
+optimistic where particles are added over the run), and the members alone, which always run the
+whole duration, are not compared position by position. ``--alone-first`` runs them before the
+batch. The batch prints a line every simulated second.
 """
 
 from __future__ import annotations
@@ -88,9 +90,7 @@ def main(argv=None):
     start = [0.0]
     last_print = [0.0]
 
-    def on_output(k, sim):
-        if k != 0:
-            return
+    def on_output(k, sim):  # after each member's sample (a tripped member has none: any member's counts)
         if sim.time - last_print[0] >= 1.0 - 1e-9:
             last_print[0] = sim.time
             print(f"batch t = {sim.time:.2f} s, wall {time.perf_counter() - start[0]:.1f} s", flush=True)
@@ -102,7 +102,8 @@ def main(argv=None):
         try:
             trips = batch.run(a.duration, on_output=on_output)
         except OutOfTime:
-            trips = [None] * a.members
+            trips = list(batch.trips)
+            out["batch_cut"] = True
             print(f"batch stopped at t = {batch.time:.3f} s: --max-wall {a.max_wall} s reached", flush=True)
         wp.synchronize_device(a.device)
         out["batch_run_s"] = time.perf_counter() - start[0]
@@ -119,7 +120,7 @@ def main(argv=None):
     if not a.alone_first:
         run_batch()
 
-    alone, alone_sims = [], []
+    alone, alone_x = [], []
     for s in range(min(a.alone, a.members)):
         t0 = time.perf_counter()
         sim = warpmps.Simulation(a.case, device=a.device, seed=s, **over)
@@ -130,18 +131,18 @@ def main(argv=None):
         entry = {"seed": s, "build_s": t1 - t0, "run_s": t2 - t1, "steps": sim.steps, "tripped": trip is not None,
                  "particle_steps_per_s": sim.particle_count * sim.steps / (t2 - t1)}
         alone.append(entry)
-        alone_sims.append(sim)
-        print(f"alone seed {s}: build {entry['build_s']:.1f} s, run {entry['run_s']:.1f} s, steps {sim.steps}", flush=True)
+        alone_x.append(_positions(sim))  # (ids, positions) only: the member's arrays are freed before the batch runs
+        del sim
+        print(f"alone seed {s}: build {entry['build_s']:.1f} s, run {entry['run_s']:.1f} s, steps {entry['steps']}", flush=True)
         out["alone"] = alone
         dump()
     if a.alone_first:
         run_batch()
-    complete = out["batch_time_reached"] >= a.duration - 1e-9
-    for entry, sim in zip(alone, alone_sims):  # the same member alone and in the batch (only when the batch ran the whole duration)
+    complete = not out.get("batch_cut", False)
+    for entry, (ids_a, x_a) in zip(alone, alone_x):  # the same member alone and in the batch (only when the batch ran the whole duration)
         member = batch.members[entry["seed"]]
         entry["batch_steps"] = member.steps
         if complete:
-            ids_a, x_a = _positions(sim)
             ids_b, x_b = _positions(member)
             entry["same_particles"] = bool(np.array_equal(ids_a, ids_b))
             entry["max_dx_m"] = float(np.max(np.linalg.norm(x_a - x_b, axis=1))) if entry["same_particles"] else None
@@ -151,7 +152,8 @@ def main(argv=None):
         per = float(np.mean([e["build_s"] + e["run_s"] for e in alone]))
         out["one_after_another_s_estimate"] = per * a.members
         run_s = out["batch_run_s"]
-        if not complete:  # extrapolated from the simulated time the batch reached (labelled as such)
+        if not complete:  # extrapolated linearly from the simulated time the batch reached (labelled; optimistic
+            # for a scene that gains particles, as the bridge does behind a jam)
             run_s *= a.duration / max(out["batch_time_reached"], 1e-12)
             out["batched_s_extrapolated_from_t"] = out["batch_time_reached"]
         out["batched_s"] = out["batch_build_s"] + run_s

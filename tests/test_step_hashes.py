@@ -12,6 +12,7 @@ capture of the step forbids; tests/support/capture.py), on any CPU."""
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import pathlib
@@ -28,21 +29,24 @@ step_hashes = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(step_hashes)
 
 
+@contextlib.contextmanager
 def _fresh_device_constants():
-    """Forget the per-device constants the pair passes share, so that a step that made one lazily
-    (inside the step, where a graph capture forbids it) is caught by whichever case runs first."""
+    """Empty per-device constant caches of the pair passes for the block, so that a step that made
+    one lazily (inside the step, where a graph capture forbids it) is caught by whichever case runs
+    first; the process's own caches (and the arrays other solvers hold) come back afterwards."""
     from warpmps.terms import base, neighbors
 
-    neighbors._NO_LIST.clear()
-    base._ZERO_SLACK.clear()
-    base._NO_TRIP.clear()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(neighbors, "_NO_LIST", {})
+        mp.setattr(base, "_ZERO_SLACK", {})
+        yield
 
 
 @pytest.fixture(scope="module")
 def runs():
     """Every case of the record, stepped once on the CPU under the capture guard (shared by the tests below)."""
-    _fresh_device_constants()
-    return step_hashes.run_all(guard=guard_steps)
+    with _fresh_device_constants():
+        return step_hashes.run_all(guard=guard_steps)
 
 
 def test_no_step_allocates_copies_to_the_host_or_synchronises(runs):
@@ -60,11 +64,11 @@ def test_batched_step_is_capture_safe(device):
     import warpmps
     from warpmps.batch import Batch
 
-    _fresh_device_constants()
-    batch = Batch([warpmps.Simulation("bridge_small", device=device, seed=s, feeder_start=0.0, log_count=2) for s in (0, 1)])
-    batch.solver.load_modules()
-    with guard_steps(batch.solver) as found:
-        batch.run(0.01)
+    with _fresh_device_constants():
+        batch = Batch([warpmps.Simulation("bridge_small", device=device, seed=s, feeder_start=0.0, log_count=2) for s in (0, 1)])
+        batch.solver.load_modules()
+        with guard_steps(batch.solver) as found:
+            batch.run(0.01)
     assert batch.steps > 0 and all(m.steps == batch.steps for m in batch.members)
     if batch.solver.uses_graphs:
         assert batch.solver._graphs  # the steps went through captured graphs
@@ -89,3 +93,26 @@ def test_step_hashes_match_the_record(runs):
     for name, want in RECORD["cases"].items():
         assert got[name]["steps"] == want["steps"] and got[name]["particles"] == want["particles"], name
         assert got[name]["sha256"] == hashes[name], f"{name}: the state after {want['steps']} steps changed"
+
+
+def test_the_guard_sees_what_a_capture_forbids():
+    """The guard is not blind: a stage that allocates, copies to the host and synchronises is named
+    three times per step, nested guards both record, and leaving them undoes every patch."""
+    import types
+
+    import warpmps
+
+    sim = warpmps.Simulation("hydrostatic", device="cpu", d0=0.03)
+    solver = sim.solver
+    real_sync = wp.synchronize_device
+    solver._stages.append(types.SimpleNamespace(run=lambda: (wp.zeros(1, device="cpu"), sim.state.particle_x.numpy(),
+                                                             wp.synchronize_device("cpu"))))
+    with guard_steps(solver) as outer:
+        with guard_steps(solver) as inner:
+            solver.step()
+        solver.step()
+    kinds = sorted({f.split(":")[0] for f in outer})
+    assert kinds == ["allocation", "copy to the host (.numpy())", "wp.synchronize_device"], outer
+    assert len(outer) == 6 and len(inner) == 3, (outer, inner)
+    assert all(f.endswith(" step") and "solver.py:" in f for f in outer), outer  # the innermost warpmps frame: the step that ran the stage
+    assert "step" not in vars(solver) and wp.synchronize_device is real_sync

@@ -66,19 +66,6 @@ def zero_slack(device):
     return _ZERO_SLACK[key]
 
 
-_NO_TRIP = {}
-
-
-def no_trip(device):
-    """An int32 [1] array holding NO_TRIP: the guard key of a pass launched outside a step."""
-    key = str(device)
-    if key not in _NO_TRIP:
-        import warp as wp
-
-        _NO_TRIP[key] = wp.full(1, 2147483647, dtype=wp.int32, device=device)
-    return _NO_TRIP[key]
-
-
 def launch_pairs(model, kernel, grid, nbr, outputs, **inputs):
     """Launches a pair pass (a kernel of :func:`..kernels.pair_loop.pair_kernel`) over the model's
     capacity on its device: ``inp`` holds the given fields, with ``params`` (the model's MPSParams
