@@ -76,6 +76,25 @@ def test_batched_step_is_capture_safe(device):
         assert not found, sorted(set(found))
 
 
+def test_interval_force_stage_is_capture_safe():
+    """The interval-averaged deck force adds its own stage to the step (sum_deck_force, absent from
+    the record's cases): a few bridge_small steps with it neither allocate, copy to the host nor
+    synchronise, and the stage did run (its summed weight is the elapsed time)."""
+    import warpmps
+
+    with _fresh_device_constants():
+        sim = warpmps.Simulation("bridge_small", device="cpu", feeder_start=0.0, log_count=2, deck_force_average="interval")
+        assert "sum_deck_force" in [st.name for st in sim.solver.stage_list]
+        sim.solver.load_modules()
+        with guard_steps(sim.solver) as found:
+            sim.step(8)
+    assert not found, sorted(set(found))
+    force = next(d for d in sim.diagnostics if getattr(d, "name", "") == "deck_force")
+    assert sim.steps == 8 and float(sim.state.time.numpy()[0]) > 0.0
+    # sum of dt over the 8 steps, in float32 (7 significant digits; 1e-5 leaves room for rounding of 8 adds)
+    assert float(force._pass._weight.numpy()[0]) == pytest.approx(float(sim.state.time.numpy()[0]), rel=1e-5)
+
+
 def test_record_covers_every_built_in_case():
     import warpmps
 
