@@ -110,14 +110,17 @@ def listed_at(nbr: NeighborList, count: wp.array(dtype=wp.int32), x: wp.array(dt
         out[i] = wp.where(listed(nbr, i, x[i]), 1, 0)
 
 
-@pytest.mark.parametrize("moved", [0.45, 3.0, "one_fast"], ids=["within_half_skin", "past_the_skin", "one_fast_particle"])
+@pytest.mark.parametrize("moved", [0.45, 3.0, "one_fast", "non_finite"],
+                         ids=["within_half_skin", "past_the_skin", "one_fast_particle", "non_finite_particles"])
 def test_neighbor_list_on_moved_positions(device, moved):
     """The skin: a list built on x serves positions moved by up to half the skin with the same
     pairs as the grid on the moved positions (number density, p_hat, pressure gradient); moved
     further, the check gives the list up and the passes take the grid, with the same result.
     One fast particle (moved 0.8 skin, the rest 0.1 skin, a few 0.3 skin) sends only itself and
     the particles with |d_i| + D > skin to the grid (the per-particle test of kernels/neighbors.py),
-    again with the grid's result."""
+    again with the grid's result. Non-finite positions (a NaN and an inf, as a blow-up makes before
+    the guard sees it) send only themselves to the grid and widen nothing: D and the grid slack are
+    the largest finite move, and every other particle keeps its list and its result."""
     cfg = SolverConfig(sound_speed=C)
     cloud = make_cloud(47)
     s = setup(cloud, device, cfg)
@@ -130,12 +133,20 @@ def test_neighbor_list_on_moved_positions(device, moved):
         dist = np.full(s.n, 0.1 * LIST_SKIN)
         dist[[3, 11, 17]] = 0.3 * LIST_SKIN  # 0.3 + 0.8 > 1: these take the grid too
         dist[5] = 0.8 * LIST_SKIN
+    elif moved == "non_finite":
+        dist = np.full(s.n, 0.1 * LIST_SKIN)
+        dist[[3, 11, 17]] = 0.3 * LIST_SKIN
     else:
         dist = np.full(s.n, moved * 0.5 * LIST_SKIN)
     x[: s.n] += (dist[:, None] * dirs).astype(np.float32)
+    bad = [5, 20] if moved == "non_finite" else []
+    if bad:
+        x[5] = (np.nan, 0.0, 0.0)
+        x[20] = (0.0, np.inf, 0.0)
+        dist[bad] = np.inf
     xm = wp.array(x, dtype=wp.vec3, device=device)
     terms.launch_check_neighbor_list(s.model, s.state.particle_count, xm, nbr)
-    assert int(nbr.ok.numpy()[0]) == (1 if moved != "one_fast" and moved < 1 else 0)
+    assert int(nbr.ok.numpy()[0]) == (1 if moved not in ("one_fast", "non_finite") and moved < 1 else 0)
     on_list = wp.zeros(s.cap, dtype=wp.int32, device=device)
     wp.launch(listed_at, s.cap, inputs=[nbr, s.state.particle_count, xm], outputs=[on_list], device=device)
     fits = nbr.count.numpy()[: s.n] <= 1024
@@ -144,6 +155,12 @@ def test_neighbor_list_on_moved_positions(device, moved):
         want = fits & (dist + 0.8 * LIST_SKIN <= LIST_SKIN * (1 + 1e-6))
         assert want.sum() > s.n // 2 and not want[5] and not want[[3, 11, 17]].any()
         assert np.array_equal(on_list.numpy()[: s.n] == 1, want), "the per-particle test must keep the slow particles on the list"
+    elif moved == "non_finite":
+        assert int(nbr.stale.numpy()[0]) == 1  # the next build runs
+        assert float(nbr.dmax.numpy()[0]) == pytest.approx(0.3 * LIST_SKIN, rel=1e-5)  # the largest finite move
+        want = fits & np.isfinite(dist)
+        assert want.sum() > s.n // 2 and not want[bad].any()
+        assert np.array_equal(on_list.numpy()[: s.n] == 1, want), "a non-finite particle must not send the others to the grid"
     else:
         assert np.array_equal(on_list.numpy()[: s.n] == 1, fits & (moved < 1))
     grid = wp.HashGrid(16, 16, 16, device=device)
@@ -156,7 +173,7 @@ def test_neighbor_list_on_moved_positions(device, moved):
     old_grid.build(s.x, cfg.re_ratio * float(cloud.d.max()))
     slack = wp.zeros(1, dtype=float, device=device)
     launch_displacement_max(s.model, s.state.particle_count, s.x, xm, slack)
-    assert float(slack.numpy()[0]) == pytest.approx(float(np.max(dist)), rel=1e-4)
+    assert float(slack.numpy()[0]) == pytest.approx(float(np.max(dist[np.isfinite(dist)])), rel=1e-4)
     outs = []
     for lst, g, sl in ((nbr, grid, None), (None, grid, None), (None, old_grid, slack)):
         n_out, pm_out, a_out = sentinel_scalar(s.cap, device), sentinel_scalar(s.cap, device), sentinel_vec3(s.cap, device)

@@ -232,17 +232,21 @@ def check_neighbor_list(
     """nbr.stale = 1 if any particle is further than half the skin from where the list was built;
     with invalidate (the check on x*), also nbr.dmax = D, the largest such distance, and nbr.ok = 0
     if D > skin / 2 (the passes on these positions then test each particle: :func:`listed`). A
-    non-finite position counts as infinitely far; removed particles, which no pass sums, are not
-    checked."""
+    non-finite position makes the list stale and no list hold for that particle, but adds nothing to
+    D: every pair with it has a non-finite distance, which every pass rejects, so no other
+    particle's list needs to hold it (with D = 1e30 instead, every particle of the step would query
+    every grid cell: seconds per step on a GPU, minutes on a CPU). Removed particles, which no pass
+    sums, are not checked."""
     i = wp.tid()
     if i >= count[0] or particle_kind[i] == REMOVED:
         return
-    dx = particle_x[i] - nbr.x_ref[i]
+    xi = particle_x[i]
+    dx = xi - nbr.x_ref[i]
     d2 = wp.dot(dx, dx)
     if invalidate != 0:
         if d2 <= 1.0e30:
             wp.atomic_max(nbr.dmax, 0, wp.sqrt(d2))
-        else:  # non-finite: no list holds
+        elif wp.isfinite(xi):  # finite but so far that d2 overflows: every list may miss it
             wp.atomic_max(nbr.dmax, 0, 1.0e30)
     if not (d2 <= nbr.half_skin * nbr.half_skin):
         nbr.stale[0] = 1
@@ -253,15 +257,18 @@ def check_neighbor_list(
 @wp.kernel
 def displacement_max(count: wp.array(dtype=wp.int32), x_from: wp.array(dtype=wp.vec3), x_to: wp.array(dtype=wp.vec3),
                      out: wp.array(dtype=float)):
-    """out[0] = max(out[0], max_i |x_to_i - x_from_i|) over the active slots (m; out zeroed
-    before); a non-finite distance gives 1e30 (then the widened query visits every cell, and the
-    guard stops the step)."""
+    """out[0] = max(out[0], max_i |x_to_i - x_from_i|) over the active slots with a finite x_to_i
+    (m; out zeroed before). A non-finite x_to_i adds nothing: every pair with it has a non-finite
+    distance, rejected by every pass, so no query needs to reach it (the guard then removes it or
+    stops the step); with it as 1e30, every particle of the step would query every grid cell. A
+    finite x_to_i so far that the squared distance overflows gives 1e30 (every cell is visited)."""
     i = wp.tid()
     if i >= count[0]:
         return
-    dx = x_to[i] - x_from[i]
+    xt = x_to[i]
+    dx = xt - x_from[i]
     d2 = wp.dot(dx, dx)
     if d2 <= 1.0e30:
         wp.atomic_max(out, 0, wp.sqrt(d2))
-    else:
+    elif wp.isfinite(xt):
         wp.atomic_max(out, 0, 1.0e30)
