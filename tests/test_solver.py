@@ -327,3 +327,28 @@ def test_short_neighbor_list_warns(device):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warpmps.Simulation("dam_break", device=device, d0=0.02, re_lap_ratio=3.1, neighbor_list_size=192)
+
+
+def test_cpu_grid_sized_to_the_domain_changes_nothing():
+    """On the CPU the step's hash grid has only the cells the guard box spans (solver.grid_dims;
+    clearing 128^3 cells cost 2 ms a step). A query visits the same cells in the same order and a
+    cell lists its particles in slot order whatever the dims, so the state after 25 steps of the
+    bridge_small scene (logs, inflow, outflow, feeder) is bit-identical to a 128^3 grid's."""
+    import warpmps.solver as solver_module
+
+    runs = []
+    for full in (False, True):
+        with pytest.MonkeyPatch.context() as mp:
+            if full:  # the grid every device had before: grid_dim (128) cells on each axis
+                mp.setattr(solver_module, "grid_dims", lambda model, cfg, cell: (cfg.grid_dim,) * 3)
+            sim = warpmps.Simulation("bridge_small", device="cpu", feeder_start=0.0, log_count=2)
+        if full:
+            assert sim.solver.grid_dims == (128, 128, 128)
+        else:
+            dims = sim.solver.grid_dims
+            assert all(16 <= d < 128 for d in dims), dims  # the scene spans fewer than 128 cells on every axis
+            assert (sim.solver.grid._dim_x, sim.solver.grid._dim_y, sim.solver.grid._dim_z) == dims  # the grid has them
+        sim.step(25)
+        runs.append([a.numpy().copy() for a in (sim.state.particle_x, sim.state.particle_v, sim.state.particle_p, sim.state.body_q)])
+    for got, want in zip(*runs):
+        assert np.array_equal(got, want)

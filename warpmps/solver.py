@@ -86,6 +86,22 @@ def cell_size(params, cfg):
     return cfg.grid_cell_fraction * reach
 
 
+def grid_dims(model, cfg, cell):
+    """Cells per axis of the step's hash grid: ``grid_dim`` each, except on the CPU, where an
+    axis gets only as many as the guard box spans plus two each side (at least 16, at most
+    grid_dim). Every build of the grid clears all its cells, serially on the CPU: 2 ms a step at
+    128^3, a quarter of a small case's step, to no use when the scene spans a few dozen cells.
+    The results do not change, bit for bit: a query visits the same cells in the same order and
+    a cell lists its particles in slot order whatever the dims, as long as no query spans more
+    cells than an axis has (16 cells reach 7 d0 around a particle; queries reach 2-4 d0).
+    A batch (members side by side in the grid) keeps grid_dim."""
+    full = (int(cfg.grid_dim),) * 3
+    if not model.device.is_cpu or model.member_count > 1:
+        return full
+    lo, hi = model.domain_lo, model.domain_hi
+    return tuple(int(min(cfg.grid_dim, max(16, math.ceil((hi[k] - lo[k]) / cell) + 4))) for k in range(3))
+
+
 class GuardTrip(RuntimeError):
     """The guard stopped the run; the solver's state is the last good one."""
 
@@ -130,8 +146,9 @@ class Solver:
         buffers (:class:`warpmps.buffers.StepBuffers`): the step's buffers by name, e.g.
             ``buffers.particle_x_star``, ``buffers.particle_p_new``, ``buffers.guard_key``;
             ``buffers.get("particle_p_hat")`` is None unless the step computes it.
-        grid, cell_size (m): the hash grid the step's pair passes query; :meth:`build_grid`
-            builds it on other positions (outside the step).
+        grid, cell_size (m), grid_dims: the hash grid the step's pair passes query, its cell
+            and its cells per axis (:func:`grid_dims`); :meth:`build_grid` builds it on other
+            positions (outside the step).
         neighbors: the step's neighbour list (``neighbors.use`` 0 when the step has none).
         contact_params, body_arrays: the contact constants and body arrays (scenes with bodies).
         stages: the names of the step's stages, in order.
@@ -157,7 +174,9 @@ class Solver:
         if cap >= 1 << 28:
             raise ValueError(f"capacity = {cap} particles: allowed below 2^28 (the guard key holds the slot in 28 bits)")
 
-        self.grid = wp.HashGrid(cfg.grid_dim, cfg.grid_dim, cfg.grid_dim, device=dev)
+        self.cell_size = cell_size(model.params, cfg)
+        self.grid_dims = grid_dims(model, cfg, self.cell_size)
+        self.grid = wp.HashGrid(*self.grid_dims, device=dev)
         self._grid_points = wp.zeros(cap, dtype=wp.vec3, device=dev) if model.member_count > 1 else None
         self.grid.reserve(cap)
         # the step's neighbour list (built on x(t), used by the passes on x(t) and x*)
@@ -177,7 +196,6 @@ class Solver:
                 warnings.warn(f"neighbor_list_size = {cfg.neighbor_list_size} is short for the list radius "
                               f"{self.neighbors.radius:.4g} m (about {need:.0f} neighbours per particle): most particles will "
                               f"query the hash grid instead; allowed [0, 1024], use about {int(1.4 * need)} or 0", stacklevel=3)
-        self.cell_size = cell_size(model.params, cfg)
         # the device's shared constants of the pair passes (a disabled list for the grid-only
         # passes, a zero grid slack), made now: a step must not allocate (CUDA graph capture)
         neighbors.no_neighbor_list(dev)
