@@ -132,6 +132,30 @@ def test_probe_reach_and_slack(device, sensor):
     assert abs(got[0] - want[0]) <= RTOL_SUM * scale[0], f"probe {got[0]} vs {want[0]} (scale {scale[0]})"
 
 
+@pytest.mark.parametrize("sensor", [False, True], ids=["mps_weight", "wendland"])
+def test_probe_ignores_a_non_finite_particle(device, sensor):
+    """A water particle with a NaN position (made by a blow-up, removed by the guard after the
+    step) in the probe's grid cell is in no probe sum: the probes read what they read without it
+    (before, its NaN weight turned the probe's sample of that step into 0)."""
+    cloud = make_cloud(35, shape=(10, 10, 10))
+    s = setup(cloud, device, SolverConfig(sound_speed=C))
+    radius = 1.5 * s.model.params.query_radius if sensor else 0.0
+    rng = np.random.default_rng(9)
+    p = f32(rng.uniform(500.0, 3000.0, cloud.n))
+    fluid = np.nonzero(cloud.kind == "fluid")[0]
+    xk = f32(cloud.x[fluid[0]] + [0.3 * D0, 0.2 * D0, 0.1 * D0])  # near a water particle
+    victim = fluid[np.argsort(np.linalg.norm(cloud.x[fluid] - xk, axis=1))[1]]  # its second-nearest water particle
+    keep = np.ones(cloud.n, dtype=bool)
+    keep[victim] = False
+    want, scale = reference_probe(xk[None], cloud.x[keep], cloud.d[keep], cloud.kind[keep], p[keep], radius, s.model.params.re_ratio)
+    x = s.x.numpy()
+    grid = fine_grid(s.x, device)  # built on the finite positions, as the step's grid of x(t)
+    x[victim] = (np.nan, 0.0, 0.0)
+    total, weight, _, _ = launch(s, grid, xk[None], p, radius, dt_value=1.0, steps=1, x=wp.array(x, dtype=wp.vec3, device=device))
+    got = total.numpy() / weight.numpy()
+    assert np.isfinite(got[0]) and abs(got[0] - want[0]) <= RTOL_SUM * scale[0], f"probe {got[0]} vs {want[0]} (scale {scale[0]})"
+
+
 def test_wendland_probe_on_a_particle(device):
     """A probe exactly on a particle: the Wendland weight is 1 there and the particle counts
     (eq. 7's weight is 0 at r = 0: the kernel drops a coincident particle)."""

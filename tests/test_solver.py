@@ -346,8 +346,15 @@ def test_cpu_grid_sized_to_the_domain_changes_nothing():
             assert sim.solver.grid_dims == (128, 128, 128)
         else:
             dims = sim.solver.grid_dims
-            assert all(16 <= d < 128 for d in dims), dims  # the scene spans fewer than 128 cells on every axis
+            assert all(32 <= d < 128 for d in dims), dims  # the scene spans fewer than 128 cells on every axis
             assert (sim.solver.grid._dim_x, sim.solver.grid._dim_y, sim.solver.grid._dim_z) == dims  # the grid has them
+            # the parked slots' layer (far below) falls in z cells that no query from inside the
+            # guard box visits (reach: the box's cells and 2 more each side at grid_cell_fraction 1)
+            from warpmps.kernels.outflow import PARKED_Z
+
+            cell, lo, hi = sim.solver.cell_size, sim.model.domain_lo, sim.model.domain_hi
+            visited = {c % dims[2] for c in range(math.floor(lo[2] / cell) - 2, math.floor(hi[2] / cell) + 3)}
+            assert math.floor(float(PARKED_Z) / cell) % dims[2] not in visited
         sim.step(25)
         runs.append([a.numpy().copy() for a in (sim.state.particle_x, sim.state.particle_v, sim.state.particle_p, sim.state.body_q)])
     for got, want in zip(*runs):

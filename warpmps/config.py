@@ -291,7 +291,8 @@ class SolverConfig:
         friction_gamma: contact-area parameter gamma of eq. 9 (area gamma pi d^2). With the
             defaults mu gamma pi = 0.157 (the paper's value).
         reorder_interval: reorder particle arrays by cell every this many steps; 0: never.
-        grid_dim: hash-grid size per axis, in cells.
+        grid_dim: hash-grid size per axis, in cells (on the CPU the most per axis: an axis gets
+            only the cells the guard box spans, plus a margin; Solver.grid_dims).
         grid_cell_fraction: hash-grid cell size as a fraction of the largest query radius. A
             value of 1 visits 3 x 3 x 3 cells per query, 0.5 visits 5 x 5 x 5 smaller ones (fewer
             candidates to test; see benchmarks/throughput.py --cell-fraction).

@@ -88,18 +88,34 @@ def cell_size(params, cfg):
 
 def grid_dims(model, cfg, cell):
     """Cells per axis of the step's hash grid: ``grid_dim`` each, except on the CPU, where an
-    axis gets only as many as the guard box spans plus two each side (at least 16, at most
+    axis gets only the cells the guard box spans plus a margin each side (at least 32, at most
     grid_dim). Every build of the grid clears all its cells, serially on the CPU: 2 ms a step at
     128^3, a quarter of a small case's step, to no use when the scene spans a few dozen cells.
+
     The results do not change, bit for bit: a query visits the same cells in the same order and
     a cell lists its particles in slot order whatever the dims, as long as no query spans more
-    cells than an axis has (16 cells reach 7 d0 around a particle; queries reach 2-4 d0).
-    A batch (members side by side in the grid) keeps grid_dim."""
+    cells than the axis has (32 cells hold any query of radius up to 15 cells, e.g. 15 x 2.2 d0
+    at grid_cell_fraction 1; the pair passes reach 1-4 cells, the hydrostatic probes' sensor
+    3 d0; a longer query still finds every pair, summed in another order). The vertical axis
+    is chosen so that the parked slots' layer (kernels/outflow.py PARKED_Z, far below) falls in
+    cells that no query from inside the box visits: they cost nothing there. A batch (members
+    side by side in the grid) keeps grid_dim."""
+    from .kernels.outflow import PARKED_Z
+
     full = (int(cfg.grid_dim),) * 3
     if not model.device.is_cpu or model.member_count > 1:
         return full
     lo, hi = model.domain_lo, model.domain_hi
-    return tuple(int(min(cfg.grid_dim, max(16, math.ceil((hi[k] - lo[k]) / cell) + 4))) for k in range(3))
+    reach = int(math.ceil(1.0 / cfg.grid_cell_fraction)) + 1  # cells a pass's query reaches beyond its own (and some slack)
+    first = [int(math.floor(lo[k] / cell)) - reach for k in range(3)]  # the cells a query from inside the box can visit
+    last = [int(math.floor(hi[k] / cell)) + reach for k in range(3)]
+    dims = [int(min(cfg.grid_dim, max(32, last[k] - first[k] + 1))) for k in range(3)]
+    parked = int(math.floor(float(PARKED_Z) / cell))
+    for nz in range(dims[2], int(cfg.grid_dim) + 1):
+        if nz >= last[2] - first[2] + 1 and (parked - first[2]) % nz > last[2] - first[2]:
+            dims[2] = nz
+            break
+    return tuple(dims)
 
 
 class GuardTrip(RuntimeError):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .kernels.outflow import PARKED_Z
 from .kernels.particles import ParticleState
 from .model import make_record, record_arrays, record_fields
 
@@ -56,7 +57,7 @@ class State:
             k = np.arange(cap - n)
             xs[n:, 0] = (k % 1024) * 4.0 * model.d_max
             xs[n:, 1] = (k // 1024) * 4.0 * model.d_max
-            xs[n:, 2] = -1.0e4
+            xs[n:, 2] = PARKED_Z
         vs = np.zeros((cap, 3), dtype=np.float32)
         vs[:n] = v
         self.particles = make_record(ParticleState, cap, {"x": xs, "v": vs}, dev)

@@ -84,7 +84,7 @@ def deck_force(
         xj = particle_x[j]
         rij = xj - xi
         r = wp.length(rij)
-        if r <= 0.0:
+        if not (r > 0.0):  # coincident, or non-finite (a particle the guard will remove)
             continue
         if water:
             if kj == DUMMY or kj == SMALL_WALL:  # small wall particles are in no MPS sum

@@ -16,10 +16,15 @@ from .inflow import C_FLUID_REMOVED, C_PENDING, C_REMOVED
 from .particles import ParticleState, Particles
 
 
+PARKED_Z = wp.constant(-1.0e4)
+"""The height of the parked slots (m): one layer far below every domain (the CPU hash grid keeps
+that layer's cells apart from the domain's: solver.grid_dims)."""
+
+
 @wp.func
 def parked_position(pid: int, spacing: float):
-    """Where a removed particle waits: a sparse lattice far below the domain (m)."""
-    return wp.vec3(float(pid % 1024) * spacing, float((pid / 1024) % 1024) * spacing, -1.0e4)
+    """Where a removed particle waits: a sparse lattice far below the domain, at PARKED_Z (m)."""
+    return wp.vec3(float(pid % 1024) * spacing, float((pid / 1024) % 1024) * spacing, PARKED_Z)
 
 
 @wp.func

@@ -62,6 +62,8 @@ def probe_pressure(
         if j >= count[0] or particle_kind[j] != FLUID:
             continue
         r = wp.length(particle_x[j] - xk)
+        if not (r < reach):  # beyond the weight's support (zero weight), or non-finite
+            continue
         w = float(0.0)
         if probe_radius > 0.0:
             w = wendland_c2(r, probe_radius)
