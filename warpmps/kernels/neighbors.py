@@ -235,7 +235,7 @@ def check_neighbor_list(
     non-finite position makes the list stale and no list hold for that particle, but adds nothing to
     D: every pair with it has a non-finite distance, which every pass rejects, so no other
     particle's list needs to hold it (with D = 1e30 instead, every particle of the step would query
-    every grid cell: seconds per step on a GPU, minutes on a CPU). Removed particles, which no pass
+    every grid cell: 25 s of one CPU pass at 3,000 particles). Removed particles, which no pass
     sums, are not checked."""
     i = wp.tid()
     if i >= count[0] or particle_kind[i] == REMOVED:
