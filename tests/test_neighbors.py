@@ -190,3 +190,21 @@ def test_neighbor_list_on_moved_positions(device, moved):
     # sums over the same pairs in another order: float32 round-off of a few dozen terms
     np.testing.assert_allclose(n1, n2, rtol=1e-5, atol=1e-6 * np.abs(n2).max())
     np.testing.assert_allclose(a1, a2, rtol=1e-4, atol=1e-5 * np.abs(a2).max())
+
+
+def test_a_finite_position_too_far_to_square_widens_every_query(device):
+    """A finite position so far away that |x - x_ref|^2 overflows float32 (1e20 m) may still pair
+    with another such particle, so it is not left out like a non-finite one: D and the grid slack
+    become 1e30 (every query then visits every grid cell, and the guard ends that step)."""
+    cloud = make_cloud(49)
+    s = setup(cloud, device, SolverConfig(sound_speed=C))
+    nbr = filled_list(s, device, 1024)
+    x = s.x.numpy().copy()
+    x[7] = (1.0e20, 0.0, 0.0)
+    xm = wp.array(x, dtype=wp.vec3, device=device)
+    terms.launch_check_neighbor_list(s.model, s.state.particle_count, xm, nbr)
+    assert int(nbr.ok.numpy()[0]) == 0 and int(nbr.stale.numpy()[0]) == 1
+    assert float(nbr.dmax.numpy()[0]) == pytest.approx(1.0e30, rel=1e-6)
+    slack = wp.zeros(1, dtype=float, device=device)
+    launch_displacement_max(s.model, s.state.particle_count, s.x, xm, slack)
+    assert float(slack.numpy()[0]) == pytest.approx(1.0e30, rel=1e-6)
