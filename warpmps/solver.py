@@ -20,6 +20,7 @@ import warp as wp
 
 from . import buffers as step_buffers
 from .kernels import common
+from .kernels.outflow import PARKED_Z
 from .kernels.timestep import TimestepParams
 from . import ops
 from .state import COUNTERS, N_COUNTERS
@@ -100,8 +101,6 @@ def grid_dims(model, cfg, cell):
     is chosen so that the parked slots' layer (kernels/outflow.py PARKED_Z, far below) falls in
     cells that no query from inside the box visits: they cost nothing there. A batch (members
     side by side in the grid) keeps grid_dim."""
-    from .kernels.outflow import PARKED_Z
-
     full = (int(cfg.grid_dim),) * 3
     if not model.device.is_cpu or model.member_count > 1:
         return full
@@ -110,11 +109,8 @@ def grid_dims(model, cfg, cell):
     first = [int(math.floor(lo[k] / cell)) - reach for k in range(3)]  # the cells a query from inside the box can visit
     last = [int(math.floor(hi[k] / cell)) + reach for k in range(3)]
     dims = [int(min(cfg.grid_dim, max(32, last[k] - first[k] + 1))) for k in range(3)]
-    parked = int(math.floor(float(PARKED_Z) / cell))
-    for nz in range(dims[2], int(cfg.grid_dim) + 1):
-        if nz >= last[2] - first[2] + 1 and (parked - first[2]) % nz > last[2] - first[2]:
-            dims[2] = nz
-            break
+    parked = int(math.floor(float(PARKED_Z) / cell)) - first[2]  # the parked layer's cell, counted from the first visited
+    dims[2] = next((nz for nz in range(dims[2], int(cfg.grid_dim) + 1) if parked % nz > last[2] - first[2]), dims[2])
     return tuple(dims)
 
 
