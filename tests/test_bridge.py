@@ -112,6 +112,55 @@ def test_released_logs_clear_the_side_walls():
                              wp.get_device("cpu"))
 
 
+def test_release_width_is_the_rotated_footprint():
+    """release_width against the closed form for a rootless log: its particle centres span a
+    rectangle a x b (length and width, m) and each particle adds its diameter d, so turned by psi
+    about z it spans a |sin psi| + b |cos psi| + d across the channel (exact for the lattice's
+    corner particles)."""
+    from warpmps.scenes.bridge.build import _log, release_width
+
+    p = warpmps.make_case("bridge_small", root_length=0.0, roots=0).scene
+    shape = _log(p)
+    a, b = np.ptp(shape.points[:, 0]), np.ptp(shape.points[:, 1])
+    d = float(shape.diameters.max())
+    psi = np.array([-75.0, -30.0, 0.0, 12.5, 45.0, 90.0])
+    exact = a * np.abs(np.sin(np.radians(psi))) + b * np.abs(np.cos(np.radians(psi))) + d
+    assert np.allclose(release_width(shape, psi), exact, rtol=0, atol=1e-9)  # float64 rounding only
+
+
+def test_a_yaw_some_seed_could_not_fit_is_refused_for_every_seed():
+    """jitter_yaw is checked over its whole range when the case is made, whatever the seed. Before,
+    bridge_small with 3.2 m logs (1.28 m at scale 0.4, in a 1.2 m channel) and jitter_yaw = 60 built
+    for the seeds that drew small yaws and failed for the others, so a sweep lost those members
+    mid-run. The bound the message gives is accepted, and every seed then builds."""
+    import re
+
+    kw = dict(log_count=8, trunk_length=3.2)
+    for seed in range(4):
+        with pytest.raises(warpmps.ConfigError, match=r"jitter_yaw = 60.0 deg: a log released at yaw -?60 deg is .* wider than the channel") as e:
+            warpmps.make_case("bridge_small", jitter_yaw=60.0, seed=seed, **kw)
+    bound = float(re.search(r"allowed: jitter_yaw <= ([0-9.]+) deg", str(e.value)).group(1))
+    assert 0.0 < bound < 60.0
+    for seed in range(4):
+        warpmps.scenes.build(warpmps.make_case("bridge_small", jitter_yaw=bound, seed=seed, **kw), wp.get_device("cpu"))
+
+
+def test_jitter_position_keeps_the_release_between_inflow_and_deck():
+    """jitter_position at most min(feeder_x, deck_x - feeder_x) (bridge_small: feeder_x 1, deck_x 6):
+    a larger one released logs behind the inflow buffer (x < 0)."""
+    warpmps.make_case("bridge_small", jitter_position=1.0)
+    with pytest.raises(warpmps.ConfigError, match=r"jitter_position = 1.5 is out of range: allowed \[0, 1"):
+        warpmps.make_case("bridge_small", jitter_position=1.5)
+
+
+def test_piers_that_would_close_the_channel_are_refused():
+    """Each pier narrower than the channel, but together as wide or wider, closed it: refused
+    naming pier_width and its bound width / piers (bridge: 3 m wide)."""
+    warpmps.make_case("bridge", piers=2, pier_width=1.4)
+    with pytest.raises(warpmps.ConfigError, match=r"pier_width = 2.9 m with piers = 10: the piers span 29 m .* allowed pier_width < width / piers = 0.3 m"):
+        warpmps.make_case("bridge", piers=10, pier_width=2.9)
+
+
 def test_bridge_stage_list_has_the_emitters_and_hydrostatic_has_none():
     sim = warpmps.Simulation("bridge_small", device="cpu")
     assert sim.stages[-3:] == ["inflow", "outflow", "feeder"]

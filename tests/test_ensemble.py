@@ -508,3 +508,148 @@ def test_batched_sweep_matches_serial(serial, tmp_path):
     for k in range(4):  # each member's own run file, its series as long as the serial member's
         with h5py.File(tmp_path / f"batched/members/m{k:04d}/bridge_small.h5") as f, h5py.File(out / f"members/m{k:04d}/bridge_small.h5") as g:
             assert np.array_equal(f["series/time"][...], g["series/time"][...])
+
+
+# ---------------------------------------------------------------------------------- batched path, with stand-ins (no runs)
+
+
+class _FakeSim:
+    alive = None  # a WeakSet of the stand-ins not yet freed
+
+    def __init__(self, member):
+        self.member = member
+        _FakeSim.alive.add(self)
+
+
+@pytest.fixture
+def fake_batch(monkeypatch):
+    """run_batch's collaborators replaced: _prepare_member (member 2 fails to build when asked),
+    warpmps.batch.Batch (its run raises KeyboardInterrupt at the chunk named in ``interrupt_at``),
+    auto_batch_size (2, recording how many built members are alive when it is asked) and the
+    summary. Returns the record."""
+    import weakref
+
+    import warpmps.batch as wb
+    import warpmps.ensemble.sweep as sw
+
+    _FakeSim.alive = weakref.WeakSet()
+    rec = {"built": [], "alive_at_size": [], "batches": [], "bad": {2}, "interrupt_at": None}
+
+    def prepare(case, m, duration, out_dir, device):
+        rec["built"].append(m.index)
+        if m.index in rec["bad"]:
+            raise ValueError(f"member {m.index} cannot be built")
+        return _FakeSim(m), None, None
+
+    class FakeBatch:
+        def __init__(self, sims):
+            self.sims = sims
+
+        def run(self, duration, progress=False, outputs=None, on_output=None):
+            rec["batches"].append([s.member.index for s in self.sims])
+            if rec["interrupt_at"] == len(rec["batches"]):
+                raise KeyboardInterrupt
+            return [None] * len(self.sims)
+
+    def size(sim, wanted, device=None):
+        import gc
+
+        gc.collect()
+        rec["alive_at_size"].append(len(_FakeSim.alive))
+        return min(2, wanted)
+
+    def summarise(sim, r, trip, fates_at, hold_time, out_dir, wall, batch_size=1):
+        return {"status": "ok", "message": "", "blocked": False, "backwater_rise": 0.0, "batch_size": batch_size}
+
+    def run_prepared(prepared, duration, hold_time, out_dir, t0, progress=False):
+        rec["batches"].append([prepared[0].member.index])
+        return summarise(prepared[0], None, None, None, hold_time, out_dir, 0.0)
+
+    monkeypatch.setattr(sw, "_prepare_member", prepare)
+    monkeypatch.setattr(sw, "_summarise", summarise)
+    monkeypatch.setattr(sw, "_run_prepared", run_prepared)
+    monkeypatch.setattr(wb, "Batch", FakeBatch)
+    monkeypatch.setattr(wb, "auto_batch_size", size)
+    monkeypatch.setattr(wb, "check_members", lambda sims: None)
+    return rec
+
+
+def test_a_member_that_fails_to_build_fails_alone(fake_batch, tmp_path):
+    """Member 2 of 0-4 fails to build: it alone is failed; 0 and 1 form a batch, 3 and 4 the next
+    (each member built once; before, the failure was blamed on the batch's first member and every
+    member ahead of the bad one failed with it, on every rerun)."""
+    from warpmps.ensemble.sweep import _Failure, run_batch
+
+    members = [Member(k, k, {}) for k in range(5)]
+    chunks = []
+    done = run_batch(CASE, members, 0.1, tmp_path, device="cpu", batch="auto", on_done=chunks.append)
+    failed = [m.index for m, s in done if isinstance(s, _Failure)]
+    assert failed == [2] and "member 2 cannot be built" in dict((m.index, s) for m, s in done)[2]
+    assert fake_batch["built"] == [0, 1, 2, 3, 4] and fake_batch["batches"] == [[0, 1], [3, 4]]
+    assert sorted(m.index for m, s in done if not isinstance(s, _Failure)) == [0, 1, 3, 4]
+    assert [[m.index for m, _ in c] for c in chunks] == [[0, 1], [2], [3, 4]], "each batch handed back as it ends"
+    # the next batch's size is measured with the last batch freed: only its own first member alive
+    assert fake_batch["alive_at_size"] == [1, 1]
+
+
+def test_a_killed_batched_sweep_keeps_its_finished_batches(fake_batch, tmp_path, monkeypatch):
+    """batch = "auto" puts a parameter point's members in one task that runs them in batches of
+    the device's size: each batch's summaries are written as it ends, so a sweep interrupted in
+    its second batch keeps the first, and the rerun runs only the others."""
+    import warpmps.ensemble.sweep as sw
+
+    monkeypatch.setattr(sw, "_gpu_count", lambda: 1)  # a CUDA machine: "auto" stays "auto"
+    fake_batch["bad"] = set()
+    members = plan(CASE, 4, {"jitter_yaw": [5.0]})
+    fake_batch["interrupt_at"] = 2
+    with pytest.raises(KeyboardInterrupt):
+        Sweep(CASE, members, 0.1, tmp_path, progress=False, batch="auto").run()
+    assert fake_batch["batches"] == [[0, 1], [2, 3]]
+    assert sorted(os.listdir(tmp_path / "members")) == ["m0000", "m0001"] and list(table(tmp_path)["index"]) == [0, 1]
+    fake_batch["interrupt_at"], fake_batch["batches"] = None, []
+    sweep = Sweep(CASE, members, 0.1, tmp_path, progress=False, batch="auto")
+    assert sweep.run()["index"].tolist() == [0, 1, 2, 3] and sorted(sweep.ran) == [2, 3] and fake_batch["batches"] == [[2, 3]]
+
+
+def test_a_summary_of_another_duration_is_not_adopted(fake_batch, tmp_path, monkeypatch):
+    """A member's summary.json records the duration and hold time it was made with: with
+    sweep.json removed, a sweep of another duration into the folder reruns its members instead of
+    taking their old summaries."""
+    fake_batch["bad"] = set()
+    members = plan(CASE, 2, {"jitter_yaw": [5.0]})
+    Sweep(CASE, members, 0.1, tmp_path, progress=False, batch=2).run()
+    with open(tmp_path / "members/m0000/summary.json") as f:
+        assert {k: v for k, v in json.load(f).items() if k in ("duration", "hold_time")} == {"duration": 0.1, "hold_time": 1.0}
+    os.remove(tmp_path / "sweep.json")
+    sweep = Sweep(CASE, members, 0.2, tmp_path, progress=False, batch=2)
+    sweep.run()
+    assert sorted(sweep.ran) == [0, 1]
+
+
+def test_sweep_refuses_repeated_members_and_warns_of_a_hold_longer_than_the_run(tmp_path):
+    """The same (seed, parameters) twice would be one run counted as two trials (refused); a hold
+    time longer than the run can never be met, so every P would be 0 (a warning: a short trial
+    sweep may mean it)."""
+    a = plan(CASE, 2, {"jitter_yaw": [5.0]})
+    again = [Member(2, a[1].seed, dict(a[1].params))]
+    with pytest.raises(ConfigError, match=r"members: m0002 \(seed=1, jitter_yaw=5.0\) repeats m0001"):
+        Sweep(CASE, a + again, 0.1, tmp_path)
+    with pytest.warns(UserWarning, match=r"hold_time = 2.0 s is longer than duration = 1.5 s: no member can meet the blocking rule"):
+        Sweep(CASE, a, 1.5, tmp_path, hold_time=2.0)
+    assert not os.listdir(tmp_path)
+
+
+def test_a_member_that_blocked_before_its_trip_counts_as_blocked():
+    """Probabilities count a tripped member whose blocking rule was met before the trip as a
+    blocked trial (its outcome is known); only the tripped members that had not blocked are left
+    out, with a warning. 8 members ran to the end (1 blocked), 2 blocked and then tripped, 1
+    tripped unblocked: P = 3 / 10, Wilson interval of (3, 10)."""
+    status = ["ok"] * 8 + ["tripped"] * 3
+    blocked = [True] + [False] * 7 + [True, True, False]
+    tab = {"status": np.array(status), "blocked": np.array(blocked), "backwater_rise": np.array([0.1] * 8 + [0.5, 0.6, 0.7])}
+    with pytest.warns(UserWarning, match="1 member\\(s\\) tripped the guard before any blocking"):
+        (row,) = probabilities(tab, by=[])
+    lo, hi = wilson_interval(3, 10)
+    assert (row["n"], row["blocked"], row["tripped"]) == (10, 3, 1)
+    assert row["probability"] == pytest.approx(0.3) and (row["lo"], row["hi"]) == pytest.approx((lo, hi))
+    assert row["rise_max"] == pytest.approx(0.1), "the rise over the members that ran to the end"

@@ -157,6 +157,49 @@ def test_inward_box_is_flipped_to_positive_volume(device):
     assert meshes.inside(inward, [[0.5, 1.0, 1.5], [2.0, 1.0, 1.5]], device=device).tolist() == [True, False]
 
 
+def _merged(*parts, name="parts"):
+    """One mesh of several (vertices, triangles) parts."""
+    v, t, n = [], [], 0
+    for m in parts:
+        v.append(m.vertices)
+        t.append(m.triangles + n)
+        n += len(m.vertices)
+    return TriangleMesh(np.concatenate(v), np.concatenate(t), name=name)
+
+
+def test_a_flipped_shell_beside_another_is_turned_and_a_cavity_is_kept(device):
+    """Each shell is oriented on its own. Two piers in one mesh, the second exported with its
+    normals flipped: before, the global check passed (each shell consistent with itself, net
+    volume > 0) and the flipped pier was 'outside' (winding -1), so it got no particles. It is now
+    reversed, with a warning naming it: volume 0.008 + 0.001 m^3 and both inside. A hollow box
+    (its inner shell facing inward, inside the outer one) is a real cavity and stays one, with no
+    warning: volume 1 - 0.4^3 and the cavity outside."""
+    import warnings
+
+    a, b = box_mesh((0, 0, 0), (0.2, 0.2, 0.2)), box_mesh((0.5, 0, 0), (0.6, 0.1, 0.1))
+    two = _merged(a, TriangleMesh(b.vertices, b.triangles[:, [0, 2, 1]]), name="two_piers")
+    with pytest.warns(UserWarning, match=r"mesh 'two_piers': shell 1 \(12 triangles, from \[0.5, 0.0, 0.0\] to \[0.6, 0.1, 0.1\] m\) faced inward"):
+        two.check_closed()
+    assert two.volume() == pytest.approx(0.009, rel=RTOL)
+    assert meshes.inside(two, [[0.1, 0.1, 0.1], [0.55, 0.05, 0.05], [0.35, 0.05, 0.05]], device=device).tolist() == [True, True, False]
+    outer, inner = box_mesh((0, 0, 0), (1, 1, 1)), box_mesh((0.3, 0.3, 0.3), (0.7, 0.7, 0.7))
+    hollow = _merged(outer, TriangleMesh(inner.vertices, inner.triangles[:, [0, 2, 1]]), name="hollow")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        hollow.check_closed()
+    assert hollow.volume() == pytest.approx(1.0 - 0.4**3, rel=RTOL)
+    assert meshes.inside(hollow, [[0.5, 0.5, 0.5], [0.1, 0.1, 0.1]], device=device).tolist() == [False, True]
+
+
+def test_winding_number_of_a_box():
+    """The solid-angle sum: 1 inside an outward box, -1 inside it reversed, 0 outside (float64
+    round-off only)."""
+    m = box_mesh((0, 0, 0), (1, 2, 3))
+    for point, w in (((0.5, 1.0, 1.5), 1.0), ((0.1, 0.2, 2.9), 1.0), ((2.0, 1.0, 1.5), 0.0), ((-5.0, 7.0, 1.0), 0.0)):
+        assert meshes._winding_number(point, m.vertices, m.triangles) == pytest.approx(w, abs=1e-12)
+    assert meshes._winding_number((0.5, 1.0, 1.5), m.vertices, m.triangles[:, [0, 2, 1]]) == pytest.approx(-1.0, abs=1e-12)
+
+
 # ---- inside ---------------------------------------------------------------------------------
 
 
@@ -271,6 +314,42 @@ def test_usd_quads_left_handed_and_merged_prims(tmp_path):
     cube_only.check_closed()
     both = load_mesh(tmp_path / "quads.usda").check_closed()  # no prim_path, two Mesh prims: merged
     assert both.volume() == pytest.approx(1.0 + 0.125, rel=RTOL)
+
+
+def test_a_y_up_stage_and_a_glb_come_in_z_up(tmp_path):
+    """A pier 3 m tall along +Y in a Y-up USD stage, and in a .glb (Y up by the glTF
+    specification), loads 3 m tall along +Z: (x, y, z) -> (x, -z, y), volume kept positive.
+    Before, both came in lying on their side (z extent 1 m). A stage with no upAxis is taken as
+    Z up, with a warning."""
+    from pxr import Usd, UsdGeom
+
+    pier = box_mesh((0, 0, 0), (1, 3, 2), name="pier")  # 3 m along y (up in a Y-up file)
+    p = tmp_path / "pier_yup.usda"
+    write_usd_mesh(p, pier, prim_path="/Pier")
+    stage = Usd.Stage.Open(str(p))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    stage.GetRootLayer().Save()
+    m = load_mesh(p).check_closed()
+    lo, hi = m.bounds()
+    np.testing.assert_allclose(lo, [0, -2, 0], atol=F32)
+    np.testing.assert_allclose(hi, [1, 0, 3], atol=F32)
+    assert m.volume() == pytest.approx(6.0, rel=F32)
+    stage = Usd.Stage.CreateNew(str(tmp_path / "no_axis.usda"))
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    mesh = UsdGeom.Mesh.Define(stage, "/Pier")
+    mesh.CreatePointsAttr(pier.vertices.tolist())
+    mesh.CreateFaceVertexCountsAttr([3] * len(pier.triangles))
+    mesh.CreateFaceVertexIndicesAttr(pier.triangles.ravel().tolist())
+    stage.GetRootLayer().Save()
+    with pytest.warns(UserWarning, match="does not author upAxis: its mesh is taken as Z up"):
+        m = load_mesh(tmp_path / "no_axis.usda")
+    np.testing.assert_allclose(m.bounds()[1], [1, 3, 2], atol=F32)
+    trimesh = pytest.importorskip("trimesh")
+    trimesh.Trimesh(pier.vertices, pier.triangles, process=False).export(str(tmp_path / "pier.glb"))
+    g = load_mesh(tmp_path / "pier.glb").check_closed()
+    np.testing.assert_allclose(g.bounds()[0], [0, -2, 0], atol=F32)
+    np.testing.assert_allclose(g.bounds()[1], [1, 0, 3], atol=F32)
+    assert g.volume() == pytest.approx(6.0, rel=F32)
 
 
 def test_stl_round_trip_through_trimesh(tmp_path):

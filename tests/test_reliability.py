@@ -159,6 +159,36 @@ def test_restart_continues_beside_its_run_file(tmp_path):
     assert str(out / f"{CASE}.usdc") in r.stderr
 
 
+def test_a_run_killed_before_its_first_checkpoint_leaves_a_run_file_to_restart_from(tmp_path):
+    """SIGKILL (no handler runs: out of memory, a killed job, power) while the run is stepping and
+    before its first checkpoint (--checkpoint-interval 100 s): the run file written when the run
+    opened its files is there, at t = 0 and status "running", and a restart from it completes.
+    Before, the earlier run's files had been removed and no run file existed until the first
+    checkpoint: nothing to restart from."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(warpmps_cmd("run", CASE, "--duration", "0.1", "--no-usd", "--checkpoint-interval", "100", "--out", str(out)),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        seen, t0 = b"", time.time()
+        while b" step " not in seen:  # stepping: its first progress line
+            chunk = os.read(proc.stderr.fileno(), 4096)
+            assert chunk, "the run ended before it was killed: " + seen.decode()
+            seen += chunk
+            assert time.time() - t0 < 120
+        proc.kill()
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    run_file = out / f"{CASE}.h5"
+    with h5py.File(run_file) as f:
+        assert f.attrs["status"] == "running" and float(f["checkpoint"].attrs["time"]) == 0.0
+    r = run_cli("run", "--restart", str(run_file), "--duration", "0.005", "--quiet")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(run_file) as f:
+        assert f.attrs["status"] == "completed" and float(f["checkpoint"].attrs["time"]) == pytest.approx(0.005)
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, cli.EXIT_SIGINT), (signal.SIGTERM, cli.EXIT_SIGTERM)], ids=["SIGINT", "SIGTERM"])
 def test_interrupt_checkpoints_and_restart_is_bit_identical(tmp_path, solo, sig, code):
     out = tmp_path / "out"
@@ -294,6 +324,22 @@ def test_export_usd_errors_are_one_line(tmp_path, frames_run):
     # a frames file given where a run file is expected
     r = run_cli("export-usd", str(frames))
     assert r.returncode == cli.EXIT_INPUT and "frames file, not a run file" in error_line(r)
+
+
+def test_export_usd_refuses_a_frame_rate_that_merges_frames(tmp_path):
+    """A frame rate that puts two frames on one frame number is refused before anything is
+    written. Before, a traceback came after the stage there had been replaced by a one-frame
+    stage. Frames every 0.02 s (the run's USD rate, 50 fps): --fps 10 merges them, --fps 50 does not."""
+    r = run_cli("run", CASE, "--duration", "0.04", "--frames", "--no-usd", "--quiet", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    stage = tmp_path / f"{CASE}.usdc"
+    stage.write_bytes(b"the run's own stage")
+    r = run_cli("export-usd", str(tmp_path / f"{CASE}.h5"), "--fps", "10")
+    assert r.returncode == cli.EXIT_INPUT and "--fps = 10 puts the frames at t = 0 s and t = 0.02 s on the same frame" in error_line(r)
+    assert "allowed --fps >= 50 (the frames are 0.02 s apart)" in error_line(r)
+    assert stage.read_bytes() == b"the run's own stage" and not (tmp_path / "usd_frames").exists()
+    r = run_cli("export-usd", str(tmp_path / f"{CASE}.h5"), "--fps", "50")
+    assert r.returncode == 0 and "wrote 3 frames" in r.stderr, r.stderr
 
 
 def test_restart_from_a_frames_file_says_not_a_run_file(tmp_path, frames_run):

@@ -123,6 +123,36 @@ def test_channel_piers_and_layers(device):
         G.pier((0, 0), 0.1, 0.3, 0.0, 0.3, shape="oval")
 
 
+def test_a_channel_inside_a_union_or_moved_keeps_its_bed_layers(device):
+    """A Channel is solid below its bounds (its ground); a Union holding it, or the channel moved
+    or turned about z, is too, so the bed keeps its wall and dummy layers. Before, both lost the
+    flag: one wall layer under the bed and no dummies, and the bed's number density too low.
+    The channel's particles must be the same set (moved by the translation) in every form;
+    turned about x the channel is no longer a ground."""
+    from warpmps.kernels.common import DUMMY
+
+    d = 0.05
+    sec = G.trapezoid_section(0.6, 0.3, 1.0)
+
+    def particles(shape):
+        b = SceneBuilder(d, device=device)
+        b.add_solid(shape, name="channel")
+        b.build_solids()
+        x, k = np.concatenate(b._x), np.concatenate(b._kind)
+        return {tuple(v) for v in np.round(x / d, 3)}, {tuple(v) for v in np.round(x[k == DUMMY] / d, 3)}  # all, dummies
+
+    ch = G.Channel(sec, 1.0)
+    alone, dummies = particles(ch)
+    assert dummies, "the channel alone has dummy layers under its bed"
+    weir = G.Box((0.9, 0.0, 0.0), (1.0, 1.2, 0.05))
+    union, _ = particles(G.Union(ch, weir))
+    assert alone <= union, "every particle of the channel alone is in the union"
+    moved, _ = particles(G.Transformed(ch, translation=(2 * d, 0.0, 0.0)))
+    assert moved == {(a + 2.0, b, c) for a, b, c in alone}
+    assert G.Transformed(ch, rotation=(0.0, 0.0, np.sin(0.2), np.cos(0.2))).unbounded_below
+    assert not G.Transformed(ch, rotation=(np.sin(0.2), 0.0, 0.0, np.cos(0.2))).unbounded_below
+
+
 # ---------------------------------------------------------------------------------- scene API
 
 @dataclass(frozen=True)

@@ -235,6 +235,14 @@ def _export_usd(args):
     if not times:
         raise _UserError(f"{frames_path} holds no frame")
     fps = args.fps or (1.0 / (times[1] - times[0]) if len(times) > 1 else 1.0)
+    frames = [int(round(t * fps)) for t in times]  # UsdWriter.frame_of: every frame time on a frame of its own, checked before writing
+    same = [k for k in range(1, len(frames)) if frames[k] <= frames[k - 1]]
+    if same:
+        k = same[0]
+        gap = min(b - a for a, b in zip(times, times[1:]) if b > a) if len(set(times)) > 1 else 0.0
+        need = f"; allowed --fps >= {1.0 / gap:.4g} (the frames are {gap:.4g} s apart)" if gap > 0 else ""
+        raise _UserError(f"--fps = {fps:g} puts the frames at t = {times[k - 1]:.6g} s and t = {times[k]:.6g} s on the same frame "
+                         f"({frames[k]}){need}")
     out = args.out or stem + ".usdc"
     from .io import ensure_parent
     from .recorder import FolderBusy, OutputLock

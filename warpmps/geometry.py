@@ -351,6 +351,8 @@ class Transformed(Shape):
             raise ValueError(f"rotation = {rotation!r} must be a non-zero quaternion (x, y, z, w)")
         self.scale, self.rot, self.t = s, quat_to_matrix(q / np.linalg.norm(q)), _vec3(translation, "translation")
         self.name = name or shape.name
+        # a ground stays a ground (inside below its bounds) when the rotation keeps z upward
+        self.unbounded_below = bool(getattr(shape, "unbounded_below", False) and np.allclose(self.rot[:, 2], (0.0, 0.0, 1.0), atol=1e-9))
 
     def bounds(self):
         lo, hi = self.shape.bounds()
@@ -370,6 +372,7 @@ class Union(Shape):
         if not shapes:
             raise ValueError("Union needs at least one shape")
         self.shapes, self.name = shapes, name
+        self.unbounded_below = any(getattr(s, "unbounded_below", False) for s in shapes)  # a channel in it keeps its ground
 
     def bounds(self):
         b = [s.bounds() for s in self.shapes]

@@ -171,9 +171,12 @@ class TriangleMesh:
         Triangles with a repeated vertex index and meshes enclosing no volume are refused too.
 
         If the mesh passes but its signed volume is negative (every triangle facing inward), its
-        triangles are reversed **in place** so that ``volume() > 0`` afterwards. The flip is global:
-        a mesh of several shells keeps the relative orientation of its shells (an inward inner shell
-        of a hollow body stays a cavity). Self-intersections are not detected.
+        triangles are reversed **in place** so that ``volume() > 0`` afterwards. Then each shell
+        (the triangles connected through shared edges) is checked on its own: an inward-facing
+        shell inside another shell's material is a cavity and is kept; an inward-facing shell in
+        no other shell can only be one whose triangles face the wrong way (a part exported with
+        flipped normals, or a USD prim of the other orientation), and its triangles are reversed
+        in place, with a warning naming the shell. Self-intersections are not detected.
 
         Returns the mesh itself.
         """
@@ -214,7 +217,63 @@ class TriangleMesh:
             raise ValueError(f"mesh {self.name!r} is closed but encloses no volume (signed volume {vol:g} m^3)")
         if vol < 0.0:
             self.triangles = np.ascontiguousarray(t[:, [0, 2, 1]])
+        self._orient_shells(inv.reshape(-1))
         return self
+
+    def _shells(self, edge_of):
+        """Shell label (0, 1, ...) of each triangle: triangles sharing an edge are in one shell.
+        edge_of: the edge id of each of the 3 T triangle edges (every edge used exactly twice)."""
+        n = len(self.triangles)
+        pairs = np.argsort(edge_of, kind="stable").reshape(-1, 2) // 3  # the two triangles of each edge
+        label = np.arange(n)
+        while True:  # label propagation: each triangle takes the smallest label of its shell
+            m = np.minimum(label[pairs[:, 0]], label[pairs[:, 1]])
+            new = label.copy()
+            np.minimum.at(new, pairs[:, 0], m)
+            np.minimum.at(new, pairs[:, 1], m)
+            new = new[new]  # pointer jumping: a label's own label
+            if np.array_equal(new, label):
+                break
+            label = new
+        return np.unique(label, return_inverse=True)[1]
+
+    def _orient_shells(self, edge_of):
+        """Reverse every inward-facing shell that lies in no other shell (see :meth:`check_closed`)."""
+        import warnings
+
+        shell = self._shells(edge_of)
+        count = int(shell.max()) + 1
+        if count == 1:
+            return
+        lo, hi = self.bounds()
+        c = 0.5 * (lo + hi)
+        a, b, d = (x - c for x in self._corners())
+        vol = np.bincount(shell, weights=np.einsum("ij,ij->i", a, np.cross(b, d)) / 6.0, minlength=count)
+        for k in np.nonzero(vol < 0.0)[0]:
+            mine = shell == k
+            point = self.vertices[self.triangles[mine][0, 0]]
+            w = _winding_number(point, self.vertices, self.triangles[~mine])
+            if w > 0.5:
+                continue  # inside another shell's material: a cavity
+            self.triangles[mine] = self.triangles[mine][:, [0, 2, 1]]
+            sl, sh = self.vertices[self.triangles[mine]].reshape(-1, 3).min(0), self.vertices[self.triangles[mine]].reshape(-1, 3).max(0)
+            warnings.warn(f"mesh {self.name!r}: shell {int(k)} ({int(mine.sum())} triangles, from {np.round(sl, 6).tolist()} to "
+                          f"{np.round(sh, 6).tolist()} m) faced inward and lies in no other shell, so it is no cavity: its triangles "
+                          "were reversed (check the normals of that part where the mesh was made)", stacklevel=3)
+
+
+def _winding_number(point, vertices, triangles):
+    """Generalised winding number of ``point`` with respect to the triangles: the sum of their
+    signed solid angles over 4 pi (Van Oosterom and Strackee 1983), 1 inside a closed outward
+    shell, 0 outside, -1 inside an inward one (float64)."""
+    if not len(triangles):
+        return 0.0
+    p = vertices[triangles] - np.asarray(point, np.float64)  # [T, 3, 3]
+    a, b, c = p[:, 0], p[:, 1], p[:, 2]
+    la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+    num = np.einsum("ij,ij->i", a, np.cross(b, c))
+    den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", a, c) * lb + np.einsum("ij,ij->i", b, c) * la
+    return float(np.sum(2.0 * np.arctan2(num, den)) / (4.0 * np.pi))
 
 
 def _quat_to_matrix(q, name):
@@ -487,9 +546,13 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
       (``UsdGeom.GetStageMetersPerUnit``: where the stage does not author it, USD's fallback 0.01, cm).
       Faces of any vertex count become triangle fans (v0, vk, vk+1); ``orientation = leftHanded``
       and mirroring transforms reverse them, so the triangles keep the right-hand rule outward.
+      A stage whose ``upAxis`` is Y (Maya, Houdini, many exporters) is turned to warpmps' Z up by
+      +90 degrees about x, (x, y, z) -> (x, -z, y); a stage that does not author ``upAxis`` is taken
+      as Z up (the warpmps convention, not USD's fallback Y), with a warning.
     * ``.stl/.obj/.ply/.off/.glb`` (trimesh, imported here; ``pip install "warpmps[meshes]"``):
       the file's geometry as one mesh (trimesh merges duplicate vertices, so an STL triangle soup
-      becomes a connected mesh); the coordinates are taken as metres.
+      becomes a connected mesh); the coordinates are taken as metres. A ``.glb`` is Y up by the
+      glTF specification and is turned to Z up as a Y-up USD stage is; the others are taken as Z up.
 
     ``name`` defaults to the file name (with the prim path for a single USD prim). The result is
     validated (finite, indices in range) but not checked for closedness: see
@@ -511,7 +574,16 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
     tm = trimesh.load_mesh(str(path))
     if isinstance(tm, trimesh.Scene):
         tm = tm.to_mesh() if hasattr(tm, "to_mesh") else tm.dump(concatenate=True)
-    return TriangleMesh(np.asarray(tm.vertices, dtype=np.float64), np.asarray(tm.faces, dtype=np.int64), name or path.name)
+    v = np.asarray(tm.vertices, dtype=np.float64)
+    if ext == ".glb":  # glTF 2.0: +Y up
+        v = _y_up_to_z_up(v)
+    return TriangleMesh(v, np.asarray(tm.faces, dtype=np.int64), name or path.name)
+
+
+def _y_up_to_z_up(v):
+    """Points of a Y-up frame in warpmps' Z-up frame: +90 degrees about x, (x, y, z) -> (x, -z, y)
+    (a rotation: the triangles keep their orientation)."""
+    return np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
 
 
 def _load_usd(path, prim_path, name):
@@ -534,6 +606,13 @@ def _load_usd(path, prim_path, name):
     if name is None:
         name = f"{path.name}:{prims[0].GetPath()}" if len(prims) == 1 else path.name
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+    authored = stage.HasAuthoredMetadata(UsdGeom.Tokens.upAxis)
+    y_up = authored and UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
+    if not authored:
+        import warnings
+
+        warnings.warn(f"USD file {str(path)!r} does not author upAxis: its mesh is taken as Z up (USD's own fallback is Y; "
+                      "author upAxis on the stage if the mesh comes in lying on its side)", stacklevel=3)
     time = Usd.TimeCode.Default()
     verts, tris, offset = [], [], 0
     for prim in prims:
@@ -566,7 +645,8 @@ def _load_usd(path, prim_path, name):
         verts.append(pts * mpu)
         tris.append(t + offset)
         offset += len(pts)
-    return TriangleMesh(np.concatenate(verts), np.concatenate(tris), name)
+    v = np.concatenate(verts)
+    return TriangleMesh(_y_up_to_z_up(v) if y_up else v, np.concatenate(tris), name)
 
 
 def write_usd_mesh(path, mesh: TriangleMesh, prim_path="/Mesh", meters_per_unit=1.0):

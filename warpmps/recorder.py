@@ -304,6 +304,10 @@ class Recorder:
             else:
                 self._frames.write(sim)
             self.paths.append(stem + ".frames.h5")
+        if not resume:
+            # the run file from the start: a run killed before its first checkpoint (SIGKILL, out of
+            # memory, power) leaves a file to restart from, not only the frames of its first seconds
+            sim.write(self._path, status="running")
         self._every = self.checkpoint_interval or max(t_end - sim.time, 1e-12) / 10.0
         self._last_checkpoint = sim.time
         self._last_frame = sim.output_index

@@ -422,7 +422,12 @@ def run_member(case, member, duration, out_dir, device=None, hold_time=1.0, prog
     "tripped" and its message (the run file holds the samples up to the last good state).
     Writes no summary.json (the Sweep does)."""
     t0 = time.perf_counter()
-    sim, rec, fates_at = _prepare_member(case, member, duration, out_dir, device)
+    return _run_prepared(_prepare_member(case, member, duration, out_dir, device), duration, hold_time, out_dir, t0, progress=progress)
+
+
+def _run_prepared(prepared, duration, hold_time, out_dir, t0, progress=False):
+    """Run a member built by :func:`_prepare_member` alone and summarise it (``wall_s`` from t0)."""
+    sim, rec, fates_at = prepared
     trip = sim.run(float(duration), progress=progress, raise_on_trip=False, outputs=rec,
                    on_output=(lambda s: fates_at.append(_fates_now(s))) if fates_at is not None else None)
     return _summarise(sim, rec, trip, fates_at, hold_time, out_dir, time.perf_counter() - t0)
@@ -459,64 +464,112 @@ class _Failure(str):
         return cls(f"{type(exc).__name__}: {exc}")
 
 
-def run_batch(case, members, duration, out_dir, device=None, hold_time=1.0, batch="auto", progress=False):
+def run_batch(case, members, duration, out_dir, device=None, hold_time=1.0, batch="auto", progress=False, on_done=None):
     """Run members of one parameter point (they differ by seed) in batches of ``batch`` members on
     one device (warpmps.batch.Batch; "auto": as many as the device memory holds,
     :func:`warpmps.batch.auto_batch_size`, one on the CPU), and return [(member, summary or the
     _Failure that failed it)], each summarised as :func:`run_member` does (``wall_s``: the
     batch's, ``batch_size``: its members). A batch of one, or members that cannot share a batch
-    (warpmps.batch.check_members says why, in a warning), run alone."""
+    (warpmps.batch.check_members says why, in a warning), run alone, each built once.
+
+    A member that fails to build fails alone: the batch is made of the next members that build.
+    ``on_done(results)``, if given, is called with each batch's [(member, summary or _Failure)] as
+    soon as it is done (so that a caller records them before the next batch runs: a killed sweep
+    then loses only the batch it was running). The batch is freed before the next one's size is
+    measured."""
     from ..batch import Batch, auto_batch_size, check_members
     from ..simulation import Interrupted
 
     members = list(members)
     out = []
+
+    def emit(done):
+        out.extend(done)
+        if done and on_done is not None:
+            on_done(done)
+
     while members:
         t0 = time.perf_counter()
-        try:
-            first = _prepare_member(case, members[0], duration, out_dir, device)
-            size = auto_batch_size(first[0], len(members)) if batch == "auto" else min(int(batch), len(members))
-            group = [first] + [_prepare_member(case, m, duration, out_dir, device) for m in members[1:size]]
-        except (Interrupted, KeyboardInterrupt):
-            raise
-        except Exception as e:  # noqa: BLE001  (the member that failed to build: the others go on)
-            out.append((members[0], _Failure.of(e)))
-            members = members[1:]
-            continue
-        chunk, members = members[:size], members[size:]
-        why = None
-        if size > 1:
+        group, chunk, built_s, size = [], [], [], None
+        while members and (size is None or len(group) < size):
+            m = members.pop(0)
+            t_build = time.perf_counter()
             try:
-                check_members([g[0] for g in group])
-            except ConfigError as e:
-                why = str(e)
-                warnings.warn(f"members {chunk[0].name}-{chunk[-1].name} run alone, not as a batch: {why}", stacklevel=2)
-        if size == 1 or why is not None:
-            for m in chunk:
-                try:
-                    out.append((m, run_member(case, m, duration, out_dir, device=device, hold_time=hold_time)))
-                except (Interrupted, KeyboardInterrupt):
-                    raise
-                except Exception as e:  # noqa: BLE001
-                    out.append((m, _Failure.of(e)))
-            continue
-        try:
-            b = Batch([g[0] for g in group])
-
-            def on_output(k, sim, group=group):
-                if group[k][2] is not None:
-                    group[k][2].append(_fates_now(sim))
-
-            trips = b.run(float(duration), progress=progress, outputs=[g[1] for g in group], on_output=on_output)
-        except (Interrupted, KeyboardInterrupt):
-            raise
-        except Exception as e:  # noqa: BLE001  (this batch failed: its members are retried by a rerun, the next batches go on)
-            out += [(m, _Failure.of(e)) for m in chunk]
-            continue
-        wall = time.perf_counter() - t0
-        for (sim, rec, fates_at), m, trip in zip(group, chunk, trips):
-            out.append((m, _summarise(sim, rec, trip, fates_at, hold_time, out_dir, wall, batch_size=size)))
+                prepared = _prepare_member(case, m, duration, out_dir, device)
+                if size is None:
+                    size = auto_batch_size(prepared[0], len(members) + 1) if batch == "auto" else min(int(batch), len(members) + 1)
+            except (Interrupted, KeyboardInterrupt):
+                raise
+            except Exception as e:  # noqa: BLE001  (this member failed to build: the others go on)
+                emit([(m, _Failure.of(e))])
+                continue
+            group.append(prepared)
+            chunk.append(m)
+            built_s.append(time.perf_counter() - t_build)
+            prepared = None
+        for done in _run_group(group, chunk, built_s, t0, duration, hold_time, out_dir, progress, Batch, check_members):
+            emit(done)
+        group = chunk = None
+        _release(device)
     return out
+
+
+def _run_group(group, chunk, built_s, t0, duration, hold_time, out_dir, progress, Batch, check_members):
+    """Run built members (``group``: _prepare_member's, of ``chunk``) as one batch, or one by one
+    when there is one or check_members refuses them; yields [(member, summary or _Failure)] as
+    they finish. Each member alone is dropped from ``group`` once it has run."""
+    from ..simulation import Interrupted
+
+    if not group:
+        return
+    why = None
+    if len(group) > 1:
+        try:
+            check_members([g[0] for g in group])
+        except ConfigError as e:
+            why = str(e)
+            warnings.warn(f"members {chunk[0].name}-{chunk[-1].name} run alone, not as a batch: {why}", stacklevel=3)
+    if len(group) == 1 or why is not None:
+        for k, m in enumerate(chunk):
+            prepared, group[k] = group[k], None
+            try:  # wall_s: its own build and run
+                result = _run_prepared(prepared, duration, hold_time, out_dir, time.perf_counter() - built_s[k])
+            except (Interrupted, KeyboardInterrupt):
+                raise
+            except Exception as e:  # noqa: BLE001
+                result = _Failure.of(e)
+            prepared = None
+            yield [(m, result)]
+        return
+    try:
+        b = Batch([g[0] for g in group])
+
+        def on_output(k, sim):
+            if group[k][2] is not None:
+                group[k][2].append(_fates_now(sim))
+
+        trips = b.run(float(duration), progress=progress, outputs=[g[1] for g in group], on_output=on_output)
+    except (Interrupted, KeyboardInterrupt):
+        raise
+    except Exception as e:  # noqa: BLE001  (this batch failed: its members are retried by a rerun, the next batches go on)
+        yield [(m, _Failure.of(e)) for m in chunk]
+        return
+    wall = time.perf_counter() - t0
+    yield [(m, _summarise(sim, rec, trip, fates_at, hold_time, out_dir, wall, batch_size=len(group)))
+           for (sim, rec, fates_at), m, trip in zip(group, chunk, trips)]
+
+
+def _release(device):
+    """Free what the last batch held before the next one's size is measured from the free memory."""
+    import gc
+
+    gc.collect()
+    if device is None or str(device).startswith("cuda"):
+        from .. import runtime
+
+        wp = runtime.init()
+        if wp.is_cuda_available():
+            wp.synchronize()
 
 
 def pick_device(device, rank, gpu_count):
@@ -551,7 +604,13 @@ def _member_task(case, members, duration, out_dir, device, hold_time, batch=1):
         device = pick_device(device, rank, count)
     if batch == 1:
         return [(m, run_member(case, m, duration, out_dir, device=device, hold_time=hold_time)) for m in members]
-    return run_batch(case, members, duration, out_dir, device=device, hold_time=hold_time, batch=batch)
+
+    def on_done(done):  # each batch's summaries written here as it ends: a killed sweep keeps them (out_dir is shared)
+        for m, summary in done:
+            if not isinstance(summary, _Failure):
+                write_summary(out_dir, m, summary, duration, hold_time)
+
+    return run_batch(case, members, duration, out_dir, device=device, hold_time=hold_time, batch=batch, on_done=on_done)
 
 
 # ---------------------------------------------------------------------------------- files
@@ -565,6 +624,17 @@ def _write_text_atomic(path, text):
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+
+
+def write_summary(out_dir, member, summary, duration, hold_time):
+    """Write ``members/m0000/summary.json`` atomically: the member, the duration and hold time it
+    was run and judged with, and its summary (JSON-safe: NaN as null). Returns the summary as written."""
+    summary = _jsonable(summary)
+    folder = member_dir(out_dir, member.index)
+    os.makedirs(folder, exist_ok=True)
+    record = {"member": member.to_dict(), "duration": float(duration), "hold_time": float(hold_time), "summary": summary}
+    _write_text_atomic(os.path.join(folder, "summary.json"), json.dumps(record, indent=1, allow_nan=False) + "\n")
+    return summary
 
 
 def _column(values):
@@ -649,6 +719,13 @@ class Sweep:
         idx = [m.index for m in members]
         if len(set(idx)) != len(idx) or any(not _is_int(i) or i < 0 for i in idx):
             raise ConfigError("members: the indexes must be distinct integers >= 0")
+        seen = {}
+        for m in members:
+            key = (m.seed, json.dumps(_jsonable(m.params), sort_keys=True))
+            if key in seen:
+                raise ConfigError(f"members: {m.label()} repeats {seen[key].label()} (the same seed and parameters give the same run, "
+                                  "which would count twice): give each (seed, parameters) once")
+            seen[key] = m
         for m in members:
             _validated_case(self.scene, m)
         self.members = members
@@ -658,6 +735,9 @@ class Sweep:
         if not (isinstance(hold_time, numbers.Real) and not isinstance(hold_time, (bool, np.bool_)) and math.isfinite(hold_time)
                 and hold_time >= 0):
             raise ConfigError(f"hold_time = {hold_time!r} must be a number of model seconds >= 0")
+        if hold_time > duration:  # a short trial sweep may mean it; a study may not
+            warnings.warn(f"hold_time = {hold_time!r} s is longer than duration = {duration!r} s: no member can meet the blocking rule, "
+                          "so every P(blocked) of this sweep is 0 by construction (give hold_time <= duration)", stacklevel=2)
         self.hold_time = float(hold_time)
         if not isinstance(out_dir, (str, os.PathLike)) or not os.fspath(out_dir):
             raise ConfigError(f"out_dir = {out_dir!r} must be a folder")
@@ -767,18 +847,18 @@ class Sweep:
                     d = json.load(f)
             except (OSError, ValueError):
                 continue
-            if d.get("member") == json.loads(json.dumps(m.to_dict())) and isinstance(d.get("summary"), dict):
-                done[m.index] = d["summary"]
+            if not isinstance(d, dict) or d.get("member") != json.loads(json.dumps(m.to_dict())) or not isinstance(d.get("summary"), dict):
+                continue
+            # run as long and judged by the same rule (a summary of another duration, left behind
+            # when sweep.json was removed, is run again)
+            if d.get("duration") != self.duration or d.get("hold_time") != self.hold_time:
+                continue
+            done[m.index] = d["summary"]
         return done
 
     # ------------------------------------------------------------------ outputs
     def _finish(self, member, summary):
-        summary = _jsonable(summary)
-        folder = member_dir(self.out_dir, member.index)
-        os.makedirs(folder, exist_ok=True)
-        _write_text_atomic(os.path.join(folder, "summary.json"),
-                           json.dumps({"member": member.to_dict(), "summary": summary}, indent=1, allow_nan=False) + "\n")
-        self.summaries[member.index] = summary
+        self.summaries[member.index] = write_summary(self.out_dir, member, summary, self.duration, self.hold_time)
         self.write_table()
 
     def write_table(self):
@@ -912,16 +992,17 @@ class Sweep:
             try:
                 if len(group) == 1 and self.batch == 1:
                     done = [(group[0], run_member(self.case, group[0], self.duration, self.out_dir, device=self.device, hold_time=self.hold_time))]
-                else:
-                    done = run_batch(self.case, group, self.duration, self.out_dir, device=self.device, hold_time=self.hold_time,
-                                     batch=self.batch)
+                    self._record(done, bar)
+                else:  # each batch recorded as soon as it ends
+                    run_batch(self.case, group, self.duration, self.out_dir, device=self.device, hold_time=self.hold_time,
+                              batch=self.batch, on_done=lambda done: self._record(done, bar))
             except (Interrupted, KeyboardInterrupt):
                 raise
             except Exception as e:  # noqa: BLE001  (a failed member or batch; the others go on)
                 for m in group:
-                    self._failed_one(m, e, bar)
+                    if m.index not in self.summaries and m.index not in self.failed:
+                        self._failed_one(m, e, bar)
                 continue
-            self._record(done, bar)
 
     def _record(self, done, bar):
         """[(member, summary or _Failure)] of a task: each finished member's summary, each failure."""
@@ -1066,11 +1147,13 @@ def probabilities(tab, by=None, confidence=0.95) -> list:
         confidence: of the Wilson interval.
 
     Returns:
-        one dict per point (in the members' order): the ``by`` values, ``n`` (members that ran to
-        the end, status "ok"; tripped members are left out, their outcome is unknown),
-        ``tripped``, ``blocked`` (count), ``probability`` (blocked / n; NaN for n = 0), ``lo``,
+        one dict per point (in the members' order): the ``by`` values, ``n`` (members whose
+        outcome is known: those that ran to the end, status "ok", and those whose guard tripped
+        after the blocking rule was met, which blocked), ``tripped`` (members whose guard tripped
+        before any blocking: their outcome is unknown and they are left out of n; a warning says
+        how many), ``blocked`` (count), ``probability`` (blocked / n; NaN for n = 0), ``lo``,
         ``hi`` (the Wilson interval), ``rise_mean``, ``rise_min``, ``rise_max`` (backwater rise
-        over the n members, m).
+        over the members that ran to the end, m: a tripped member's rise stops at its trip).
     """
     from .stats import wilson_interval
 
@@ -1097,10 +1180,13 @@ def probabilities(tab, by=None, confidence=0.95) -> list:
         key = tuple(_key(tab[b][i]) for b in by)
         points.setdefault(key, []).append(i)
     out = []
+    censored = 0
     for key, rows in points.items():
         ok = [i for i in rows if str(status[i]) == "ok"]
-        k = int(sum(bool(tab["blocked"][i]) for i in ok))
-        n = len(ok)
+        known = [i for i in rows if str(status[i]) == "ok" or bool(tab["blocked"][i])]  # blocked, then tripped: it blocked
+        k = int(sum(bool(tab["blocked"][i]) for i in known))
+        n = len(known)
+        censored += len(rows) - n
         lo, hi = wilson_interval(k, n, confidence) if n else (math.nan, math.nan)
         r = np.array([rise[i] for i in ok], np.float64)
         r = r[np.isfinite(r)]
@@ -1109,6 +1195,9 @@ def probabilities(tab, by=None, confidence=0.95) -> list:
                     "rise_mean": float(r.mean()) if r.size else math.nan, "rise_min": float(r.min()) if r.size else math.nan,
                     "rise_max": float(r.max()) if r.size else math.nan})
         out.append(row)
+    if censored:
+        warnings.warn(f"{censored} member(s) tripped the guard before any blocking: their outcome is unknown and they are left out of n "
+                      "(a probability over the others is biased if trips and jams go together)", stacklevel=2)
     return out
 
 

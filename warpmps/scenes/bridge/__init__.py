@@ -60,7 +60,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ...bodies import LogParams
-from ...config import check_choice, check_range
+from ...config import ConfigError, check_choice, check_range
 from .._common import ModuleScene
 
 DESCRIPTION = "the paper's scene: logs in a steep stream (Fr 1.15) jam under a slab bridge (~250k particles, GPU)"
@@ -125,8 +125,11 @@ class Params(LogParams):
         log_count: number of logs the feeder releases; 0: none.
         feeder_gap [m]: height of a released log's lowest particle above the still surface.
         jitter_position [m]: half-width of the uniform random release offset in x and y; 0: none.
-            Drawn with ``seed`` when the scene is built.
-        jitter_yaw [deg]: half-width of the uniform random yaw of a release; 0: none.
+            Drawn with ``seed`` when the scene is built. At most min(feeder_x, deck_x - feeder_x),
+            so a release stays between the inflow and the deck.
+        jitter_yaw [deg]: half-width of the uniform random yaw of a release; 0: none. Every yaw
+            within it must leave the log narrower than the channel, whatever the seed (checked
+            here, so that no seed of a sweep fails to build).
         seed: seed of the random release jitter. It fixes the release poses, so a restart
             repeats them.
         level_offset [m]: distance of the upstream level gauge from the deck face, at most deck_x.
@@ -199,22 +202,25 @@ class Params(LogParams):
         check_range("bank_height", self.bank_height, self.depth, None)
         check_range("parapet_height", self.parapet_height, 0.0, None)
         check_range("upstream_wall_height", self.upstream_wall_height, self.depth, None)
+        check_range("feeder_x", self.feeder_x, 0.0, self.channel_length)  # before deck_x, whose range starts at it
         check_range("deck_x", self.deck_x, self.feeder_x, self.channel_length - self.weir_thickness - self.deck_length)
         check_range("deck_length", self.deck_length, 0.0, None, lo_open=True)
         check_range("deck_thickness", self.deck_thickness, 0.0, None, lo_open=True)
         check_range("deck_clearance", self.deck_clearance, self.depth, None, lo_open=True)
         check_range("piers", self.piers, 0, 10)
         check_range("pier_width", self.pier_width, 0.0, self.width, lo_open=True)
+        if self.piers and not self.piers * self.pier_width < self.width:
+            raise ConfigError(f"pier_width = {self.pier_width!r} m with piers = {self.piers!r}: the piers span {self.piers * self.pier_width:.4g} m "
+                              f"of the {self.width!r} m channel and would close it; allowed pier_width < width / piers = {self.width / self.piers:.4g} m")
         check_range("weir_height", self.weir_height, 0.0, self.depth)
         check_range("weir_thickness", self.weir_thickness, 0.0, None, lo_open=True)
         check_range("outflow_drop", self.outflow_drop, 0.0, None, lo_open=True)
         check_range("fall_length", self.fall_length, 0.0, None, lo_open=True)
-        check_range("feeder_x", self.feeder_x, 0.0, self.channel_length)
         check_range("feeder_rate", self.feeder_rate, 0.0, None, lo_open=True)
         check_range("feeder_start", self.feeder_start, 0.0, None)
         check_range("log_count", self.log_count, 0, 10000)
         check_range("feeder_gap", self.feeder_gap, 0.0, None)
-        check_range("jitter_position", self.jitter_position, 0.0, None)
+        check_range("jitter_position", self.jitter_position, 0.0, min(self.feeder_x, self.deck_x - self.feeder_x))
         check_range("jitter_yaw", self.jitter_yaw, 0.0, 180.0)
         check_range("level_offset", self.level_offset, 0.0, self.deck_x)
         check_range("level_window", self.level_window, 0.0, None, lo_open=True)
@@ -225,7 +231,11 @@ class Params(LogParams):
         check_choice("deck_force_average", self.deck_force_average, ("instant", "interval"))
         check_range("d0", self.d0, 0.0, self.depth * self.scale / 3.0, lo_open=True)  # at least 3 particles over the scaled depth
         check_range("seed", self.seed, 0, None)  # numpy's generators take no negative seed
-        Geometry(self)  # the checks on lattice-rounded lengths (deck above the water, deck before the weir), before any work
+        g = Geometry(self)  # the checks on lattice-rounded lengths (deck above the water, deck before the weir), before any work
+        if self.log_count > 0 and self.jitter_yaw > 0:
+            from .build import check_release_yaw
+
+            check_release_yaw(self, g)
 
 
 SMALL_DEFAULTS = {"scale": 0.4, "channel_length": 9.0, "road_start": 3.0, "deck_x": 6.0, "log_count": 10, "feeder_start": 0.8,

@@ -28,6 +28,40 @@ def _parts(pts, g):
     return part
 
 
+def _log(p, rho0=1000.0):
+    """The scene's log (bodies.LogShape) at the scene's scale and d0."""
+    lp = LogParams(d0=p.d0, trunk_length=p.trunk_length * p.scale, trunk_diameter=p.trunk_diameter * p.scale, root_length=p.root_length * p.scale,
+                   roots=p.roots, root_spread=p.root_spread, small_ratio=p.small_ratio, specific_gravity=p.specific_gravity)
+    return log_shape(lp, rho0)
+
+
+def release_width(shape, yaw_deg):
+    """Widths across the channel (m, along y) of the log turned by yaw_deg (degrees, an array)
+    about z, particle diameters included: the span the release must fit in."""
+    pts = shape.points - shape.points.mean(axis=0)
+    a = np.radians(np.asarray(yaw_deg, np.float64))[:, None]
+    y = np.sin(a) * pts[None, :, 0] + np.cos(a) * pts[None, :, 1]
+    r = 0.5 * shape.diameters[None, :]
+    return np.max(y + r, axis=1) - np.min(y - r, axis=1)
+
+
+def check_release_yaw(p, g):
+    """Refuse a jitter_yaw at which some seed would draw a log wider than the channel (the draw is
+    uniform in [-jitter_yaw, jitter_yaw]): checked on a 0.25 deg grid of that range, before any
+    seed is drawn. The build still checks each drawn yaw."""
+    shape = _log(p)
+    yaws = np.linspace(-p.jitter_yaw, p.jitter_yaw, 2 * int(math.ceil(4 * p.jitter_yaw)) + 1)
+    w = release_width(shape, yaws)
+    bad = w > g.W
+    if bad.any():
+        worst = int(np.argmax(w))
+        first_bad = np.abs(yaws[bad]).min()  # every yaw of smaller magnitude fits (on the grid)
+        fits = np.abs(yaws)[np.abs(yaws) < first_bad]
+        allowed = float(fits.max()) if fits.size else 0.0
+        raise ConfigError(f"jitter_yaw = {p.jitter_yaw!r} deg: a log released at yaw {yaws[worst]:.3g} deg is {w[worst]:.4g} m across, "
+                          f"wider than the channel ({g.W:.4g} m), so some seeds could not be built; allowed: jitter_yaw <= {allowed:.3g} deg")
+
+
 def build(b, p, solver):
     from ...diagnostics import ChannelLevel, DeckForce, Froude, LogsNearDeck, ParticleAccounting, SectionDischarge  # Warp: imported when built
     from ...emitters import Inflow, LogFeeder, Outflow
@@ -62,9 +96,7 @@ def build(b, p, solver):
     deck_hi = b.count
 
     # logs: released by the feeder, no particle until then
-    lp = LogParams(d0=d, trunk_length=p.trunk_length * p.scale, trunk_diameter=p.trunk_diameter * p.scale, root_length=p.root_length * p.scale,
-                   roots=p.roots, root_spread=p.root_spread, small_ratio=p.small_ratio, specific_gravity=p.specific_gravity)
-    shape = log_shape(lp, solver.rho0)
+    shape = _log(p, solver.rho0)
     rng = np.random.default_rng(p.seed)
     times, poses, vels = [], [], []
 
