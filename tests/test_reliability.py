@@ -253,7 +253,11 @@ def test_a_run_of_days_says_so_and_stops_cleanly(tmp_path):
 
 def test_too_fine_d0_is_refused_before_allocating(tmp_path):
     """--d0 1e-9 used to fail after 25 s in NumPy ("Unable to allocate 568 PiB"): the lattice is
-    counted before it is built, and the message gives a d0 that fits."""
+    counted before it is built, and the message gives a d0 that fits. The module is imported
+    first: its import (2 s, 6 s under tracemalloc, when this test is the first of its worker to
+    use it) defines the kernels and is not the work whose refusal is timed."""
+    import warpmps.simulation  # noqa: F401
+
     tracemalloc.start()
     t0 = time.perf_counter()
     try:

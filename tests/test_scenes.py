@@ -191,6 +191,23 @@ class Pool2(Pool):
         b.add_diagnostic(warpmps.diagnostics.WaterLevel("level", [(0.12, 0.12, 0.0)], 0.06, 1.0))
 
 
+class PoolNotes(Pool2):
+    name = "pool_notes_test"
+
+    def build(self, b, p, solver):
+        super().build(b, p, solver)
+        b.attrs["notes"] = {"operator": "me", "flume": 3}  # metadata the run file cannot store as an attribute
+        b.attrs["flume"] = 3
+
+
+def test_a_scene_attribute_the_run_file_cannot_store_is_refused_before_any_work(tmp_path):
+    """Before, a dict in attrs built and started, then failed at the first checkpoint with h5py's
+    TypeError and no run file at all."""
+    with pytest.raises(ConfigError, match=r"case 'pool_notes_test': attrs\['notes'\] = \{'operator': 'me', 'flume': 3\} cannot be stored "
+                                          r"in the run file .*allowed: a number, a string, a flag or an array of numbers"):
+        warpmps.Simulation(PoolNotes, device="cpu")
+
+
 def test_scene_classes_instances_and_register_case(capsys):
     sim = warpmps.Simulation(Pool2, device="cpu", depth=0.12)
     sim.run()

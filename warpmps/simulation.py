@@ -116,6 +116,9 @@ class Simulation:
 
             self.diagnostics += Escapes(self.model.solver_config.escape_warn_fraction).diagnostics()
         self.attrs = dict(setup.attrs)
+        from .io.hdf5 import check_attrs
+
+        check_attrs(self.attrs, f"case {case.name!r}")  # every attribute fits the run file, before any work
         from .kernels import reorder
 
         # the step's kernels and the sampling's, compiled once per machine (in parallel, with a word

@@ -21,8 +21,10 @@ Files (``out_dir``)
   with other arguments it is refused.
 - ``members/m0000/CASE.h5``: each member's run file (the Recorder's, no USD), written at its end
   (also after a guard trip: the samples up to the last good state).
-- ``members/m0000/summary.json``: the member's summary, written atomically when it finishes. A
-  member without it has not finished (a killed sweep) and is run again.
+- ``members/m0000/summary.json``: the member's summary with the duration and hold time it was
+  made with, written atomically when it finishes (in a batched sweep, as its batch ends; on a
+  Dask worker, by the worker). A member without it, or with one of another duration or hold
+  time, has not finished (a killed sweep) and is run again.
 - ``sweep.h5`` / ``sweep.csv``: one row per finished member (index, seed, the parameters, every
   summary field; ``seed`` is -1 for a case without a seed parameter, a parameter's None is NaN),
   rebuilt after each finished member. ``sweep.h5`` holds one dataset per column under

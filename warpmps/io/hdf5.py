@@ -128,6 +128,25 @@ def _run_file_note(exists):
 _images = itertools.count()
 
 
+def check_attrs(attrs, where):
+    """Refuse (ConfigError naming the key) a scene attribute that the run file could not store as
+    an HDF5 attribute (a dict, None, a list of mixed types, ...): checked when the Simulation is
+    built, before any work, rather than at the first checkpoint."""
+    import io
+
+    from ..config import ConfigError
+
+    with h5py.File(io.BytesIO(), "w") as f:
+        for key, val in attrs.items():
+            if not isinstance(key, str):
+                raise ConfigError(f"{where}: attrs key {key!r} must be a string")
+            try:
+                f.attrs[key] = val
+            except (TypeError, ValueError) as e:
+                raise ConfigError(f"{where}: attrs[{key!r}] = {repr(val)[:80]} cannot be stored in the run file ({e}); allowed: a number, "
+                                  "a string, a flag or an array of numbers (a dict as a JSON string)") from None
+
+
 def write_run(sim, path, checkpoint=True, status=None):
     """Write the run file ``path`` (see the module's documentation): built in memory, then written
     atomically; a failed write raises an :class:`OutputWriteError` and leaves a previous ``path``
