@@ -236,6 +236,47 @@ def test_particle_count_changes_and_empty_blocks(tmp_path):
         assert np.array_equal(w["Steps/ConnectivityIdOffsets"][:, 0], [0, 5, 5, 11, 11, 14, 14])
 
 
+def test_a_sloped_run_is_written_in_the_worlds_axes(tmp_path):
+    """A run on a slope (channel frame: x down the bed) is written turned by its slope angle about
+    +y, as the USD stage's /World rotateY turns it: p' = R p, v' = R v, body centres R c and a body
+    orientation q' with q' (u) = R q (u) for a body-frame vector u. Checked against the matrix
+    written out here; float32 positions to 1e-6 m (their round-off at < 1 m), poses to 1e-12.
+    A still surface at channel height h descends by x sin(theta) in the world."""
+    from warpmps.bodies import quat_to_matrix
+
+    rng = np.random.default_rng(5)
+    theta = 0.3
+    R = np.array([[np.cos(theta), 0.0, np.sin(theta)], [0.0, 1.0, 0.0], [-np.sin(theta), 0.0, np.cos(theta)]])
+    kind = np.array([KIND_NAMES["fluid"]] * 4 + [KIND_NAMES["rigid"]] * 2, np.int8)
+    rows = _rows(rng, kind)
+    rows["position"][:4] = np.array([[0.0, 0.1, 0.2], [0.5, 0.1, 0.2], [0.9, 0.3, 0.2], [0.2, 0.2, 0.2]], np.float32)  # a level surface
+    q = rng.normal(size=(3, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    frames = [(0.0, rows, rng.random((3, 3)), q)]
+    path = write_vtkhdf(frames, tmp_path / "slope.vtkhdf", slope_angle=theta)
+    with h5py.File(path, "r") as f:
+        w, b = f["VTKHDF/water"], f["VTKHDF/bodies"]
+        np.testing.assert_allclose(w["Points"][...], rows["position"][:4].astype(np.float64) @ R.T, atol=1e-6)
+        np.testing.assert_allclose(w["PointData/velocity"][...], rows["velocity"][:4].astype(np.float64) @ R.T, atol=1e-6)
+        np.testing.assert_allclose(b["Points"][...], rows["position"][4:].astype(np.float64) @ R.T, atol=1e-6)
+        np.testing.assert_allclose(b["FieldData/body_position"][...], frames[0][2] @ R.T, atol=1e-12)
+        got = b["FieldData/body_orientation"][...]
+        for k in range(3):
+            np.testing.assert_allclose(quat_to_matrix(got[k]), R @ quat_to_matrix(q[k]), atol=1e-12)
+        z = w["Points"][:, 2]
+        np.testing.assert_allclose(z, 0.2 * np.cos(theta) - rows["position"][:4, 0] * np.sin(theta), atol=1e-6)
+    # export_vtkhdf takes the slope from the run file beside the frames file
+    run_file, frames_file = tmp_path / "case.h5", tmp_path / "case.frames.h5"
+    with h5py.File(run_file, "w") as f:
+        f.attrs["slope_angle"] = theta
+    w = FrameWriter(str(frames_file), run_id="x")
+    w.write_snapshot((0.0, rows, frames[0][2], q, 3))
+    w.close()
+    export_vtkhdf(frames_file, tmp_path / "case.vtkhdf")
+    with h5py.File(tmp_path / "case.vtkhdf", "r") as f, h5py.File(path, "r") as g:
+        assert np.array_equal(f["VTKHDF/water/Points"][...], g["VTKHDF/water/Points"][...])
+
+
 def test_older_frames_and_removed_particles(tmp_path):
     """Rows without a body column (frames files written before it): body = -1 in the bodies block.
     A removed particle is in no block. Without body poses there is no field data."""

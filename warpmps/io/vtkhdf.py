@@ -66,6 +66,12 @@ particles of block b in frame k and P_b = sum_k N_b,k:
 
 All quantities are SI: metres, metres per second, pascals, seconds.
 
+Axes: the world's, as in the USD stage. A scene on a slope (a ``slope_angle`` in its run file,
+the bridge's channel frame: x down the bed, z normal to it) is stored turned by the slope angle
+about +y, as the stage's ``/World`` rotateY turns it, so that ParaView shows the bed descending
+and the water surfaces level as they are. Positions, velocities, body positions and body
+orientations are all turned; the run file and the frames file keep the channel frame.
+
 Written this way for VTK 9.7 (the version the tests read it with), whose ``vtkHDFReader`` has
 three quirks:
 
@@ -97,6 +103,7 @@ With one frame the reader treats the file as static (it ignores ``Steps``), whic
 
 from __future__ import annotations
 
+import math
 import os
 
 import h5py
@@ -241,7 +248,32 @@ def _write_block(g, times, counts, arrays, poses=None):
             fds.create_dataset(name, data=np.tile(np.array([width, nb], np.int64), (nf, 1)))
 
 
-def write_vtkhdf(frames, out_path):
+def _turned(frames, slope_angle):
+    """The frames turned by slope_angle (rad) about +y (the USD stage's /World rotateY):
+    p' = R p with R = [[c, 0, s], [0, 1, 0], [-s, 0, c]], body orientations q' = q_R q."""
+    c, s_ = math.cos(slope_angle), math.sin(slope_angle)
+    R = np.array([[c, 0.0, s_], [0.0, 1.0, 0.0], [-s_, 0.0, c]])
+    qr = np.array([0.0, math.sin(0.5 * slope_angle), 0.0, math.cos(0.5 * slope_angle)])  # (x, y, z, w)
+
+    def turn(a, dtype):
+        return (np.asarray(a, np.float64).reshape(-1, 3) @ R.T).astype(dtype)
+
+    def compose(q):  # the Hamilton product q_R q, quaternions (x, y, z, w)
+        q = np.asarray(q, np.float64).reshape(-1, 4)
+        v1, w1, v2, w2 = qr[:3], qr[3], q[:, :3], q[:, 3:]
+        return np.concatenate([w1 * v2 + w2 * v1 + np.cross(v1, v2), w1 * w2 - (v2 @ v1)[:, None]], axis=1)
+
+    out = []
+    for t, rows, bp, bo in frames:
+        rows = dict(rows)
+        for name in ("position", "velocity"):
+            if name in rows:
+                rows[name] = turn(rows[name], np.asarray(rows[name]).dtype)
+        out.append((t, rows, None if bp is None else turn(bp, np.float64), None if bo is None else compose(bo)))
+    return out
+
+
+def write_vtkhdf(frames, out_path, slope_angle=0.0):
     """Write ``frames`` (what :func:`warpmps.io.frames.read_frames` yields: (time, rows, body
     positions, body orientations) per frame) to ``out_path`` as a temporal VTKHDF
     MultiBlockDataSet of the blocks ``water``, ``boundary`` and ``bodies`` (the layout in this
@@ -249,11 +281,14 @@ def write_vtkhdf(frames, out_path):
     with ``body`` = -1. The file is written beside ``out_path`` and moved there when whole. Returns
     the path. A ValueError naming ``out_path`` is raised (and nothing written) when ``frames``
     holds no frame; one naming the frame when a frame's rows disagree in length or hold an unknown
-    kind code."""
+    kind code. slope_angle (rad): the frames are in a channel frame on that slope, and are written
+    turned into the world's axes (see the module docstring)."""
     out_path = os.fspath(out_path)
     frames = list(frames)
     if not frames:
         raise ValueError(f"no frame to write to {out_path}: the frames list is empty")
+    if slope_angle:
+        frames = _turned(frames, float(slope_angle))
     times = np.array([float(fr[0]) for fr in frames], np.float64)
     table = _block_of_code()
     sizes = [_check_rows(k, fr[1]) for k, fr in enumerate(frames)]
@@ -287,13 +322,21 @@ def write_vtkhdf(frames, out_path):
     return out_path
 
 
-def export_vtkhdf(frames_path, out_path):
+def export_vtkhdf(frames_path, out_path, slope_angle=None):
     """Read the frames file ``frames_path`` (``CASE.frames.h5``) and write it to ``out_path`` as
-    VTKHDF (:func:`write_vtkhdf`). A ValueError naming ``frames_path`` is raised when it holds no
-    frame. Returns ``out_path``."""
+    VTKHDF (:func:`write_vtkhdf`). slope_angle (rad): None takes the ``slope_angle`` attribute of
+    the run file beside it (``CASE.h5``; 0 where there is none). A ValueError naming
+    ``frames_path`` is raised when it holds no frame. Returns ``out_path``."""
     from .frames import read_frames
 
     frames = list(read_frames(frames_path))
     if not frames:
         raise ValueError(f"{os.fspath(frames_path)} holds no frame: nothing to export to {os.fspath(out_path)}")
-    return write_vtkhdf(frames, out_path)
+    if slope_angle is None:
+        slope_angle = 0.0
+        run = os.fspath(frames_path)
+        run = run[: -len(".frames.h5")] + ".h5" if run.endswith(".frames.h5") else None
+        if run is not None and os.path.exists(run):
+            with h5py.File(run, "r") as f:
+                slope_angle = float(f.attrs.get("slope_angle", 0.0))
+    return write_vtkhdf(frames, out_path, slope_angle=slope_angle)
