@@ -186,7 +186,7 @@ def _export_usd(args):
     import h5py
 
     from .io.frames import frames_run_id, read_frames
-    from .io.usd import UsdWriter
+    from .io.usd import UsdWriter, frame_number
     from .model import KIND_NAMES
 
     if not os.path.exists(args.run):
@@ -235,7 +235,7 @@ def _export_usd(args):
     if not times:
         raise _UserError(f"{frames_path} holds no frame")
     fps = args.fps or (1.0 / (times[1] - times[0]) if len(times) > 1 else 1.0)
-    frames = [int(round(t * fps)) for t in times]  # UsdWriter.frame_of: every frame time on a frame of its own, checked before writing
+    frames = [frame_number(t, fps) for t in times]  # every frame time on a frame of its own, checked before writing
     same = [k for k in range(1, len(frames)) if frames[k] <= frames[k - 1]]
     if same:
         k = same[0]

@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import pathlib
+import warnings
 
 import numpy as np
 import warp as wp
@@ -125,10 +126,14 @@ class TriangleMesh:
         tetrahedron volumes (c, v0, v1, v2), c the bounding-box centre (taken as origin to reduce
         round-off). Positive for a closed mesh with outward-facing triangles, negative for an
         inward-facing one; meaningful only for a closed mesh."""
+        return float(np.sum(self._tet_volumes()))
+
+    def _tet_volumes(self):
+        """Each triangle's signed tetrahedron volume (c, v0, v1, v2) (m^3, [T]; see :meth:`volume`)."""
         lo, hi = self.bounds()
         c = 0.5 * (lo + hi)
         a, b, d = (x - c for x in self._corners())
-        return float(np.einsum("ij,ij->", a, np.cross(b, d)) / 6.0)
+        return np.einsum("ij,ij->i", a, np.cross(b, d)) / 6.0
 
     def area(self) -> float:
         """Total surface area (m^2)."""
@@ -239,16 +244,11 @@ class TriangleMesh:
 
     def _orient_shells(self, edge_of):
         """Reverse every inward-facing shell that lies in no other shell (see :meth:`check_closed`)."""
-        import warnings
-
         shell = self._shells(edge_of)
         count = int(shell.max()) + 1
         if count == 1:
             return
-        lo, hi = self.bounds()
-        c = 0.5 * (lo + hi)
-        a, b, d = (x - c for x in self._corners())
-        vol = np.bincount(shell, weights=np.einsum("ij,ij->i", a, np.cross(b, d)) / 6.0, minlength=count)
+        vol = np.bincount(shell, weights=self._tet_volumes(), minlength=count)
         for k in np.nonzero(vol < 0.0)[0]:
             mine = shell == k
             point = self.vertices[self.triangles[mine][0, 0]]
@@ -256,7 +256,8 @@ class TriangleMesh:
             if w > 0.5:
                 continue  # inside another shell's material: a cavity
             self.triangles[mine] = self.triangles[mine][:, [0, 2, 1]]
-            sl, sh = self.vertices[self.triangles[mine]].reshape(-1, 3).min(0), self.vertices[self.triangles[mine]].reshape(-1, 3).max(0)
+            corners = self.vertices[self.triangles[mine]].reshape(-1, 3)
+            sl, sh = corners.min(0), corners.max(0)
             warnings.warn(f"mesh {self.name!r}: shell {int(k)} ({int(mine.sum())} triangles, from {np.round(sl, 6).tolist()} to "
                           f"{np.round(sh, 6).tolist()} m) faced inward and lies in no other shell, so it is no cavity: its triangles "
                           "were reversed (check the normals of that part where the mesh was made)", stacklevel=3)
@@ -609,8 +610,6 @@ def _load_usd(path, prim_path, name):
     authored = stage.HasAuthoredMetadata(UsdGeom.Tokens.upAxis)
     y_up = authored and UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
     if not authored:
-        import warnings
-
         warnings.warn(f"USD file {str(path)!r} does not author upAxis: its mesh is taken as Z up (USD's own fallback is Y; "
                       "author upAxis on the stage if the mesh comes in lying on its side)", stacklevel=3)
     time = Usd.TimeCode.Default()

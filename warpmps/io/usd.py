@@ -215,6 +215,11 @@ def _frame_layout(path, frame):
     return ids[ids != PAD_ID], len(ids)
 
 
+def frame_number(t, fps):
+    """The stage's time code (frame number) of model time t (s) at fps frames per second."""
+    return int(round(t * fps))
+
+
 class UsdWriter:
     """Writes one frame at a time. Args: path (``.usdc`` or ``.usda``), fps (frames per second),
     kinds (particle kinds shown as water points), fields (primvars: ``pressure``,
@@ -257,7 +262,7 @@ class UsdWriter:
 
     # ------------------------------------------------------------------ from a Simulation
     def frame_of(self, t):
-        return int(round(t * self.fps))
+        return frame_number(t, self.fps)
 
     def begin(self, sim):
         """Write the static layer (boundaries in named parts, body shapes) and the manifest."""

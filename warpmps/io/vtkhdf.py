@@ -103,7 +103,6 @@ With one frame the reader treats the file as static (it ignores ``Steps``), whic
 
 from __future__ import annotations
 
-import math
 import os
 
 import h5py
@@ -249,19 +248,15 @@ def _write_block(g, times, counts, arrays, poses=None):
 
 
 def _turned(frames, slope_angle):
-    """The frames turned by slope_angle (rad) about +y (the USD stage's /World rotateY):
-    p' = R p with R = [[c, 0, s], [0, 1, 0], [-s, 0, c]], body orientations q' = q_R q."""
-    c, s_ = math.cos(slope_angle), math.sin(slope_angle)
-    R = np.array([[c, 0.0, s_], [0.0, 1.0, 0.0], [-s_, 0.0, c]])
-    qr = np.array([0.0, math.sin(0.5 * slope_angle), 0.0, math.cos(0.5 * slope_angle)])  # (x, y, z, w)
+    """The frames turned by slope_angle (rad) about +y (the USD stage's /World rotateY): positions,
+    velocities and body centres p' = R p, body orientations q' = q_R q."""
+    from ..bodies import quat_from_axis_angle, quat_mul, quat_to_matrix
+
+    qr = quat_from_axis_angle((0.0, 1.0, 0.0), slope_angle)
+    R = quat_to_matrix(qr)
 
     def turn(a, dtype):
         return (np.asarray(a, np.float64).reshape(-1, 3) @ R.T).astype(dtype)
-
-    def compose(q):  # the Hamilton product q_R q, quaternions (x, y, z, w)
-        q = np.asarray(q, np.float64).reshape(-1, 4)
-        v1, w1, v2, w2 = qr[:3], qr[3], q[:, :3], q[:, 3:]
-        return np.concatenate([w1 * v2 + w2 * v1 + np.cross(v1, v2), w1 * w2 - (v2 @ v1)[:, None]], axis=1)
 
     out = []
     for t, rows, bp, bo in frames:
@@ -269,7 +264,8 @@ def _turned(frames, slope_angle):
         for name in ("position", "velocity"):
             if name in rows:
                 rows[name] = turn(rows[name], np.asarray(rows[name]).dtype)
-        out.append((t, rows, None if bp is None else turn(bp, np.float64), None if bo is None else compose(bo)))
+        q = None if bo is None else quat_mul(qr, np.asarray(bo, np.float64).reshape(-1, 4).T).T  # one product per body
+        out.append((t, rows, None if bp is None else turn(bp, np.float64), q))
     return out
 
 
