@@ -153,6 +153,15 @@ def test_jitter_position_keeps_the_release_between_inflow_and_deck():
         warpmps.make_case("bridge_small", jitter_position=1.5)
 
 
+def test_a_range_set_by_another_parameter_names_it():
+    """deck_x's lower bound is feeder_x: a feeder_x moved past the default deck_x (20 m) is refused
+    for deck_x, and the message says the bound is feeder_x's value, so the user sees which one to change."""
+    with pytest.raises(warpmps.ConfigError, match=r"deck_x = 20.0 is out of range: allowed \[25, .*\] \(from feeder_x = 25.0 to channel_length"):
+        warpmps.make_case("bridge", feeder_x=25.0)
+    with pytest.raises(warpmps.ConfigError, match=r"level_offset = 7.0 .* \(at most deck_x = 6.0\)"):
+        warpmps.make_case("bridge_small", level_offset=7.0)
+
+
 def test_piers_that_would_close_the_channel_are_refused():
     """Each pier narrower than the channel, but together as wide or wider, closed it: refused
     naming pier_width and its bound width / piers (bridge: 3 m wide)."""

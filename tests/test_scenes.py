@@ -177,6 +177,21 @@ class Pool(warpmps.Scene):
         b.add_diagnostic(warpmps.diagnostics.WaterLevel("level", [(0.12, 0.12, 0.0)], 0.06, 1.0))
 
 
+def test_a_mesh_drawn_in_millimetres_is_refused_with_the_unit_named(tmp_path):
+    """An STL pier 0.4 m wide drawn in millimetres is read as 400 m: the lattice at d0 = 0.02 m is
+    refused before it is built, the message giving the box's size, the mesh and the unit to scale by."""
+    path = tmp_path / "pier_mm.stl"
+    meshes.write_stl(path, meshes.box_mesh((0.0, 0.0, 0.0), (400.0, 400.0, 1200.0)))
+    b = SceneBuilder(0.02, device="cpu")
+    b.add_solid(G.MeshSolid(str(path)))
+    with pytest.raises(ConfigError, match=r"the solids' bounding box \(400 x 400 x 1200 m\).* 'pier_mm.stl', is 1200 m across.*scale=0.001"):
+        b.build_solids()
+    b = SceneBuilder(0.02, device="cpu")
+    b.add_solid(G.MeshSolid(str(path), scale=0.001))  # the same file in metres builds
+    b.build_solids()
+    assert len(b._x) > 0
+
+
 def test_user_scene_with_overlapping_solids_is_refused():
     with pytest.raises(ValueError, match="overlap"):  # the tank's floor overlaps the solid floor: refused before any run
         warpmps.Simulation(Pool, device="cpu")

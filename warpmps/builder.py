@@ -11,6 +11,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
+from .config import ConfigError
 from .memory import check_device, check_lattice, lattice_dims
 from .model import KIND_NAMES, Model
 from .state import State
@@ -193,6 +194,27 @@ class SceneBuilder:
         check_lattice(counts, self.d0, what)
         self._lattice_dims = max(self._lattice_dims, lattice_dims(counts))
 
+    def _check_lattice_of_solids(self, shape3, span):
+        """_check_lattice on the solids' box; a refusal names the box's size and, where a mesh is
+        among the solids, the largest mesh and the unit its file was read in (a mesh drawn in
+        millimetres and read as metres is the usual cause of an enormous box)."""
+        from . import geometry
+
+        what = "the solids' bounding box ({} m)".format(" x ".join(f"{v:.4g}" for v in span))
+        try:
+            self._check_lattice(shape3, what)
+            cells = int(np.prod(shape3))
+            if cells > 2e8:
+                raise ConfigError(f"the solids span {shape3} lattice cells at d0 = {self.d0:g} m ({cells:.3g}): allowed up to 2e8; use a larger d0")
+        except ConfigError as e:
+            meshes = [(float(np.max(np.ptp(s.mesh.vertices, axis=0))), s.name) 
+                      for s in [r[0] for r in self._solids + self._fluids] if isinstance(s, geometry.MeshSolid)]
+            if not meshes:
+                raise
+            size, name = max(meshes)
+            raise ConfigError(f"{e}. The largest mesh, {name!r}, is {size:.4g} m across: STL, OBJ and PLY files carry no unit "
+                              "and are read as metres, so a mesh drawn in millimetres needs MeshSolid(..., scale=0.001)") from None
+
     def lattice(self, lo, hi, d=None):
         """Cell centres of a lattice of spacing d filling the box [lo, hi)."""
         d = self.d0 if d is None else d
@@ -301,10 +323,7 @@ class SceneBuilder:
         i0 = np.floor((lo - origin) / d).astype(np.int64) - pad
         i1 = np.ceil((hi - origin) / d).astype(np.int64) + pad
         shape3 = tuple(int(v) for v in (i1 - i0))
-        self._check_lattice(shape3, "the solids' bounding box")
-        cells = int(np.prod(shape3))
-        if cells > 2e8:
-            raise ValueError(f"the solids span {shape3} lattice cells at d0 = {d:g} m ({cells:.3g}): allowed up to 2e8; use a larger d0")
+        self._check_lattice_of_solids(shape3, hi - lo)
         axes = [origin[a] + (np.arange(i0[a], i1[a]) + 0.5) * d for a in range(3)]
         g = np.meshgrid(*axes, indexing="ij")
         pts = np.stack([c.ravel() for c in g], axis=1)

@@ -64,8 +64,12 @@ def range_text(lo=None, hi=None, lo_open=False, hi_open=False) -> str:
     return f"{left}{lo_s}, {hi_s}{right}"
 
 
-def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
-    """Raise ConfigError unless lo (<|<=) value (<|<=) hi, naming the parameter and the range."""
+def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, set_by=None):
+    """Raise ConfigError unless lo (<|<=) value (<|<=) hi, naming the parameter and the range.
+
+    ``set_by`` names what the bounds are made of when they come from other parameters (for
+    example ``"feeder_x to channel_length - weir_thickness - deck_length"``), so that a value out
+    of range because another parameter moved its bound says which one."""
     _record(name, ("range", lo, hi, lo_open, hi_open))
     if not _is_real(value) or not math.isfinite(value):
         raise ConfigError(f"{name} = {value!r} must be a finite number")
@@ -73,7 +77,8 @@ def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
         hi is not None and (value >= hi if hi_open else value > hi)
     )
     if bad:
-        raise ConfigError(f"{name} = {value!r} is out of range: allowed {range_text(lo, hi, lo_open, hi_open)}")
+        why = f" ({set_by})" if set_by else ""
+        raise ConfigError(f"{name} = {value!r} is out of range: allowed {range_text(lo, hi, lo_open, hi_open)}{why}")
 
 
 def check_optional_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):

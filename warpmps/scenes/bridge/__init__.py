@@ -197,22 +197,23 @@ class Params(LogParams):
         check_range("depth", self.depth, 0.0, None, lo_open=True)
         check_range("froude", self.froude, 0.0, 5.0, lo_open=True)
         check_range("buffer_layers", self.buffer_layers, 3, 20)
-        check_range("road_start", self.road_start, 0.0, self.channel_length)
+        check_range("road_start", self.road_start, 0.0, self.channel_length, set_by="at most channel_length")
         check_range("road_width", self.road_width, 0.0, None)
-        check_range("bank_height", self.bank_height, self.depth, None)
+        check_range("bank_height", self.bank_height, self.depth, None, set_by="at least depth")
         check_range("parapet_height", self.parapet_height, 0.0, None)
-        check_range("upstream_wall_height", self.upstream_wall_height, self.depth, None)
-        check_range("feeder_x", self.feeder_x, 0.0, self.channel_length)  # before deck_x, whose range starts at it
-        check_range("deck_x", self.deck_x, self.feeder_x, self.channel_length - self.weir_thickness - self.deck_length)
+        check_range("upstream_wall_height", self.upstream_wall_height, self.depth, None, set_by="at least depth")
+        check_range("feeder_x", self.feeder_x, 0.0, self.channel_length, set_by="at most channel_length")  # before deck_x, whose range starts at it
+        check_range("deck_x", self.deck_x, self.feeder_x, self.channel_length - self.weir_thickness - self.deck_length,
+                    set_by=f"from feeder_x = {self.feeder_x!r} to channel_length - weir_thickness - deck_length")
         check_range("deck_length", self.deck_length, 0.0, None, lo_open=True)
         check_range("deck_thickness", self.deck_thickness, 0.0, None, lo_open=True)
-        check_range("deck_clearance", self.deck_clearance, self.depth, None, lo_open=True)
+        check_range("deck_clearance", self.deck_clearance, self.depth, None, lo_open=True, set_by=f"above depth = {self.depth!r}")
         check_range("piers", self.piers, 0, 10)
-        check_range("pier_width", self.pier_width, 0.0, self.width, lo_open=True)
+        check_range("pier_width", self.pier_width, 0.0, self.width, lo_open=True, set_by="below width")
         if self.piers and not self.piers * self.pier_width < self.width:
             raise ConfigError(f"pier_width = {self.pier_width!r} m with piers = {self.piers!r}: the piers span {self.piers * self.pier_width:.4g} m "
                               f"of the {self.width!r} m channel and would close it; allowed pier_width < width / piers = {self.width / self.piers:.4g} m")
-        check_range("weir_height", self.weir_height, 0.0, self.depth)
+        check_range("weir_height", self.weir_height, 0.0, self.depth, set_by="at most depth")
         check_range("weir_thickness", self.weir_thickness, 0.0, None, lo_open=True)
         check_range("outflow_drop", self.outflow_drop, 0.0, None, lo_open=True)
         check_range("fall_length", self.fall_length, 0.0, None, lo_open=True)
@@ -220,16 +221,17 @@ class Params(LogParams):
         check_range("feeder_start", self.feeder_start, 0.0, None)
         check_range("log_count", self.log_count, 0, 10000)
         check_range("feeder_gap", self.feeder_gap, 0.0, None)
-        check_range("jitter_position", self.jitter_position, 0.0, min(self.feeder_x, self.deck_x - self.feeder_x))
+        check_range("jitter_position", self.jitter_position, 0.0, min(self.feeder_x, self.deck_x - self.feeder_x),
+                    set_by=f"at most min(feeder_x, deck_x - feeder_x) with feeder_x = {self.feeder_x!r}, deck_x = {self.deck_x!r}")
         check_range("jitter_yaw", self.jitter_yaw, 0.0, 180.0)
-        check_range("level_offset", self.level_offset, 0.0, self.deck_x)
+        check_range("level_offset", self.level_offset, 0.0, self.deck_x, set_by=f"at most deck_x = {self.deck_x!r}")
         check_range("level_window", self.level_window, 0.0, None, lo_open=True)
         check_range("downstream_offset", self.downstream_offset, 0.0, None)
-        check_range("discharge_x", self.discharge_x, 0.0, self.channel_length)
-        check_range("range_length", self.range_length, 0.0, self.deck_x, lo_open=True)
+        check_range("discharge_x", self.discharge_x, 0.0, self.channel_length, set_by="at most channel_length")
+        check_range("range_length", self.range_length, 0.0, self.deck_x, lo_open=True, set_by=f"at most deck_x = {self.deck_x!r}")
         check_range("capacity_factor", self.capacity_factor, 1.0, 10.0)
         check_choice("deck_force_average", self.deck_force_average, ("instant", "interval"))
-        check_range("d0", self.d0, 0.0, self.depth * self.scale / 3.0, lo_open=True)  # at least 3 particles over the scaled depth
+        check_range("d0", self.d0, 0.0, self.depth * self.scale / 3.0, lo_open=True, set_by="at most depth * scale / 3")  # at least 3 particles over the scaled depth
         check_range("seed", self.seed, 0, None)  # numpy's generators take no negative seed
         g = Geometry(self)  # the checks on lattice-rounded lengths (deck above the water, deck before the weir), before any work
         if self.log_count > 0 and self.jitter_yaw > 0:
