@@ -359,3 +359,23 @@ def test_cpu_grid_sized_to_the_domain_changes_nothing():
         runs.append([a.numpy().copy() for a in (sim.state.particle_x, sim.state.particle_v, sim.state.particle_p, sim.state.body_q)])
     for got, want in zip(*runs):
         assert np.array_equal(got, want)
+
+
+def test_every_kernel_is_compiled_forward_only():
+    """Nothing differentiates the step, so every warpmps kernel module is built without adjoints
+    (enable_backward False): measured on the 2-core CPU (2026-12-18, empty kernel cache), the
+    cold build of bridge_small fell from 62-65 s to 40-44 s and of dam_break_small from 32 s to
+    25 s, with the step hashes unchanged. A kernel file that forgets the option fails here."""
+    import importlib
+    import pkgutil
+
+    import warpmps.kernels as kernels
+
+    found = 0
+    for info in pkgutil.iter_modules(kernels.__path__):
+        mod = importlib.import_module(f"warpmps.kernels.{info.name}")
+        for name, k in vars(mod).items():
+            if isinstance(k, wp.Kernel):
+                found += 1
+                assert k.module.options.get("enable_backward") is False, f"warpmps.kernels.{info.name}.{name} is built with adjoints"
+    assert found >= 40, found  # the step's kernels and the pair passes (module="unique") were all seen

@@ -21,6 +21,8 @@ from .common import FLUID, RIGID, is_moving
 from .gauges import is_live
 from .particles import Particles
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.struct
 class Columns:

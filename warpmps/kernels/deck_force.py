@@ -32,6 +32,8 @@ from .common import DUMMY, FLUID, SMALL_WALL, MPSParams, is_body_kind, weight
 from .contact import ContactParams, contact_pressure
 from .particles import Particles
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def deck_force(

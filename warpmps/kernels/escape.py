@@ -20,6 +20,8 @@ from .inflow import C_ESCAPED, C_FLUID_REMOVED
 from .outflow import remove_particle
 from .particles import ParticleState, Particles
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def escape_check(burst: int, escape_tally: wp.array(dtype=wp.int32), guard_key: wp.array(dtype=wp.int32)):

@@ -29,6 +29,8 @@ from .common import CAUSE_SHIFT, FLUID, N_COUNTERS, NO_TRIP, is_body_kind
 from .particles import ParticleState, Particles, clear_particle
 from .inflow import C_ADDED, C_NEXT_ID, C_RELEASED, CAPACITY_CAUSE
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def feeder_probe(

@@ -15,6 +15,8 @@ import warp as wp
 from .common import FLUID
 from .particles import Particles
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.func
 def is_live(i: int, count: wp.array(dtype=wp.int32), props: Particles, kind: int):

@@ -24,6 +24,8 @@ import warp as wp
 from .common import CAUSE_SHIFT, FLUID, INFLOW, N_COUNTERS, NO_TRIP
 from .particles import ParticleState, Particles, copy_particle
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 # counters (int32): see warpmps.state.COUNTERS
 C_ADDED = wp.constant(0)
 C_REMOVED = wp.constant(1)

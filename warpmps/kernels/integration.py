@@ -13,6 +13,8 @@ import warp as wp
 
 from .common import CAUSE_SHIFT, NO_TRIP, MPSParams, gravity_at, is_moving
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def predictor(

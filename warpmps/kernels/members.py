@@ -21,6 +21,8 @@ from .common import REMOVED
 from .outflow import parked_position, remove_particle
 from .particles import ParticleState, Particles, copy_particle_to
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def member_mask(count: wp.array(dtype=wp.int32), member: int, props: Particles, mask: wp.array(dtype=wp.int32)):

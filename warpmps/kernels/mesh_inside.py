@@ -15,6 +15,8 @@ to the mesh. Points on the surface are undefined (either answer).
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def mesh_inside(

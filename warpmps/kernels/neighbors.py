@@ -9,6 +9,8 @@ import warp as wp
 
 from .common import DUMMY, REMOVED, sees
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.struct
 class Members:

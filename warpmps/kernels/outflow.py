@@ -15,6 +15,8 @@ from .common import FLUID, N_COUNTERS, NO_TRIP, REMOVED, is_body_kind
 from .inflow import C_FLUID_REMOVED, C_PENDING, C_REMOVED
 from .particles import ParticleState, Particles
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 PARKED_Z = wp.constant(-1.0e4)
 """The height of the parked slots (m): one layer far below every domain (the CPU hash grid keeps

@@ -12,6 +12,8 @@ such slot is kept in ``overlap_first[0]`` by ``atomic_min`` (so the report is de
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def overlap(

@@ -84,6 +84,6 @@ def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None
         finish(inp, out, s, i)
 
     kernel.__name__ = kernel.__qualname__ = name
-    k = wp.kernel(kernel, module="unique")
+    k = wp.kernel(kernel, module="unique", module_options={"enable_backward": False})  # forward only, as every kernel module
     k.pair_inputs, k.pair_outputs = inputs, outputs  # the struct types of inp and out (read by terms.base.launch_pairs)
     return k

@@ -11,6 +11,8 @@ import warp as wp
 
 from .common import DUMMY, MPSParams
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def pressure_eos(

@@ -18,6 +18,8 @@ import warp as wp
 
 from .common import FLUID, MPSParams, weight
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.func
 def wendland_c2(r: float, radius: float):

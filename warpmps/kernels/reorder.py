@@ -10,6 +10,8 @@ import warp as wp
 
 from .common import REMOVED
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.kernel
 def cell_keys(

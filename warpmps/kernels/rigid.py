@@ -36,6 +36,8 @@ import warp as wp
 from .common import NO_TRIP
 from .particles import Particles
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.func
 def body_of(count: wp.array(dtype=wp.int32), props: Particles, i: int):

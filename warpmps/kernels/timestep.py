@@ -14,6 +14,8 @@ import warp as wp
 
 from .common import NO_TRIP
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.struct
 class TimestepParams:

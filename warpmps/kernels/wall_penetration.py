@@ -27,6 +27,8 @@ from .neighbors import listed_static
 from .pair_loop import pair_kernel
 from .particles import Particles
 
+wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
+
 
 @wp.struct
 class Inputs:
