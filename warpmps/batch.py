@@ -45,7 +45,7 @@ from .model import Model, record_fields
 from .kernels.particles import ParticleState, Particles
 from .progress import ProgressBar
 from .solver import GuardTrip, Solver, cell_size, list_reach
-from .state import N_COUNTERS, State, COUNTERS
+from .state import N_COUNTERS, State, StateClock, COUNTERS
 
 _BODY_ARRAYS = ("body_q", "body_v", "body_w", "body_L")
 
@@ -147,7 +147,7 @@ def member_layout(model, members, list_radius):
     return {"count": int(members), "pitch": (0.0, float(pitch[1]), float(pitch[2])), "nx": 1, "ny": ny, "eps": eps}
 
 
-class Batch:
+class Batch(StateClock):
     """Members (fresh :class:`warpmps.Simulation` objects of one case, e.g. seeds) advanced together
     on one device; see the module docstring. ``run(duration, outputs=[Recorder per member])``
     returns each member's GuardTrip or None.
@@ -252,16 +252,7 @@ class Batch:
         self._offsets = wp.zeros(cap, dtype=wp.int32, device=dev)
         self._compact = bool(post)
 
-    # ------------------------------------------------------------------ clock
-    @property
-    def time(self) -> float:
-        return float(self.state.time.numpy()[0])
-
-    @property
-    def steps(self) -> int:
-        return int(self.state.step.numpy()[0])
-
-    # ------------------------------------------------------------------ members
+    # ------------------------------------------------------------------ members (time and steps: StateClock)
     def member_count(self, k) -> int:
         """Active (not removed) particles of member k now."""
         launch(member_kernels.member_mask, self.model.capacity, [self.state.particle_count, int(k), self.model.particles], [self._mask],

@@ -23,6 +23,7 @@ from .model import KIND_NAMES
 from . import runtime
 from .progress import ProgressBar
 from .solver import GuardTrip, Solver
+from .state import StateClock
 
 
 class Interrupted(KeyboardInterrupt):
@@ -91,7 +92,7 @@ def resolve_device(device):
     return wp.get_device(name)
 
 
-class Simulation:
+class Simulation(StateClock):
     """A running case on one device.
 
     Args:
@@ -153,15 +154,6 @@ class Simulation:
         self._sample()
 
     # ------------------------------------------------------------------ clock and arrays
-    @property
-    def time(self) -> float:
-        """Simulated time (s)."""
-        return float(self.state.time.numpy()[0])
-
-    @property
-    def steps(self) -> int:
-        return int(self.state.step.numpy()[0])
-
     @property
     def dt(self) -> float:
         """The last time step (s), as taken (shortened when it landed on an output time)."""

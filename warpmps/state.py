@@ -22,6 +22,21 @@ N_COUNTERS = 16
 """Length of ``State.counters`` (room for more counters; checkpoints with fewer are padded)."""
 
 
+class StateClock:
+    """``time`` (s) and ``steps`` of ``self.state`` (a :class:`State`), read from its device: each
+    read is a host sync. What a Simulation and a Batch report of their clock."""
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s)."""
+        return float(self.state.time.numpy()[0])
+
+    @property
+    def steps(self) -> int:
+        """Steps taken."""
+        return int(self.state.step.numpy()[0])
+
+
 class State:
     """Time-dependent arrays on the model's device.
 

@@ -20,7 +20,7 @@ so the pressure array is both read and written.
 import warp as wp
 
 from .common import FLUID, RIGID, weight
-from .pair_loop import pair_kernel
+from .pair_loop import pair_kernel, pair_sum
 from .pressure_min import Inputs  # count, params, props, x and p: what this pass reads too
 
 
@@ -29,11 +29,8 @@ class Outputs:
     p: wp.array(dtype=float)  # pressure (Pa): the body particles' is written (the same array as Inputs.p)
 
 
-@wp.struct
+@pair_sum(filtered=False)  # x, radius: r_ei (m); skip
 class Mean:
-    x: wp.vec3
-    radius: float  # r_ei (m)
-    skip: int
     s: float  # sum of w p_j
     sw: float  # sum of w
 

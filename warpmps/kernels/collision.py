@@ -19,21 +19,16 @@ radius + D of x_pred_i at x(t). So the step needs no grid of its own on the pred
 import warp as wp
 
 from .common import MPSParams, interacts, is_moving
-from .pair_loop import pair_kernel
-from .particles import Particles
+from .pair_loop import pair_inputs, pair_kernel, pair_sum, start
 
 
-@wp.struct
+@pair_inputs  # count, props, x: predicted positions (m); grid_slack
 class Inputs:
-    count: wp.array(dtype=wp.int32)  # active particles [1]
     params: MPSParams
     alpha: float  # collision distance over (d_i + d_j) / 2
     restitution: float  # e
     dt: wp.array(dtype=float)  # the step (s) [2]
-    props: Particles
-    x: wp.array(dtype=wp.vec3)  # predicted positions (m)
     v: wp.array(dtype=wp.vec3)  # predicted velocities (m/s)
-    grid_slack: wp.array(dtype=float)  # [1] the largest distance of a predicted position from where the grid holds it (m)
 
 
 @wp.struct
@@ -42,13 +37,8 @@ class Outputs:
     v: wp.array(dtype=wp.vec3)  # velocities after the collisions (m/s)
 
 
-@wp.struct
+@pair_sum  # x, radius: the query radius; skip, kind, body
 class Sum:
-    x: wp.vec3
-    radius: float
-    skip: int
-    kind: int
-    body: int
     v: wp.vec3
     diameter: float
     mass: float  # m_i = rho_i V_i (kg)
@@ -64,16 +54,13 @@ def passthrough(inp: Inputs, out: Outputs, i: int):
 
 @wp.func
 def begin(inp: Inputs, out: Outputs, i: int):
-    s = Sum()
-    s.kind = inp.props.kind[i]
-    s.skip = 0
+    s = start(Sum(), inp.props, i)
     if inp.dt[0] <= 0.0 or not is_moving(s.kind):
         passthrough(inp, out, i)
         s.skip = 1
         return s
     s.x = inp.x[i]
     s.v = inp.v[i]
-    s.body = inp.props.body[i]
     s.diameter = inp.props.diameter[i]
     s.mass = inp.props.density[i] * inp.props.volume[i]
     s.dv = wp.vec3(0.0)

@@ -33,8 +33,7 @@ The output is an acceleration a_i = sum_j F_ij / m_i, projected onto the bodies 
 import warp as wp
 
 from .common import FLUID, REMOVED, RIGID, SMALL_RIGID, weight
-from .pair_loop import pair_kernel
-from .particles import Particles
+from .pair_loop import pair_inputs, pair_kernel, pair_sum, start
 
 
 @wp.struct
@@ -97,27 +96,18 @@ def pair_contact_mass(bodies: BodyArrays, i: int, body_i: int, j: int, kind_j: i
     return mi
 
 
-@wp.struct
+@pair_inputs  # count, props, x: positions (m); grid_slack
 class Inputs:
     """What the contact, contact-count and friction passes read."""
 
-    count: wp.array(dtype=wp.int32)  # active particles [1]
     params: ContactParams
     dt: wp.array(dtype=float)  # the step (s) [2] (friction)
-    props: Particles
     bodies: BodyArrays
-    x: wp.array(dtype=wp.vec3)  # positions (m)
     v: wp.array(dtype=wp.vec3)  # velocities (m/s)
-    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
-@wp.struct
+@pair_sum  # x, radius: the largest contact distance (m); skip, kind, body
 class Sum:
-    x: wp.vec3
-    radius: float  # the largest contact distance (m)
-    skip: int
-    kind: int
-    body: int
     v: wp.vec3
     diameter: float
     mass: float  # m_i = rho_i V_i (kg)
@@ -142,13 +132,10 @@ def contact_pair(inp: Inputs, s: Sum, j: int, rij: wp.vec3):
 @wp.func
 def begin_body(inp: Inputs, i: int):
     """Sum of a body particle i (skip = 1 for any other particle)."""
-    s = Sum()
-    s.kind = inp.props.kind[i]
-    s.skip = 0
+    s = start(Sum(), inp.props, i)
     if not is_body(s.kind):
         s.skip = 1
         return s
-    s.body = inp.props.body[i]
     s.x = inp.x[i]
     s.v = inp.v[i]
     s.diameter = inp.props.diameter[i]

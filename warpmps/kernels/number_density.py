@@ -11,17 +11,12 @@ that i sees (:func:`.common.sees`), visited by the shared neighbour loop (:mod:`
 import warp as wp
 
 from .common import DUMMY, MPSParams, sees, weight
-from .pair_loop import pair_kernel
-from .particles import Particles
+from .pair_loop import pair_inputs, pair_kernel, pair_sum, start
 
 
-@wp.struct
+@pair_inputs  # count, props, x: positions (m); grid_slack
 class Inputs:
-    count: wp.array(dtype=wp.int32)  # active particles [1]
     params: MPSParams
-    props: Particles
-    x: wp.array(dtype=wp.vec3)  # positions (m)
-    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -29,13 +24,8 @@ class Outputs:
     n: wp.array(dtype=float)  # number density (dimensionless)
 
 
-@wp.struct
+@pair_sum  # x, radius: the query radius; skip, kind, body
 class Sum:
-    x: wp.vec3
-    radius: float
-    skip: int
-    kind: int
-    body: int
     re: float  # r_ei (m)
     volume: float  # V_i (m^3)
     n: float  # the sum
@@ -43,10 +33,7 @@ class Sum:
 
 @wp.func
 def begin(inp: Inputs, out: Outputs, i: int):
-    s = Sum()
-    s.kind = inp.props.kind[i]
-    s.body = inp.props.body[i]
-    s.skip = 0
+    s = start(Sum(), inp.props, i)
     if s.kind == DUMMY:
         out.n[i] = 0.0
         s.skip = 1

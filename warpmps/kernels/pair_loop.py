@@ -15,6 +15,8 @@ filter once and makes a kernel of a pass from its three Warp functions:
 
 ``inp`` (a struct with at least ``count``, the active count [1], and ``x``, the positions [capacity]
 the candidates are read from) and ``out`` (a struct of output arrays) are the pass's own. The
+fields the loop reads are declared here once: a pass makes its ``inp`` struct with
+:func:`pair_inputs` and its ``s`` struct with :func:`pair_sum`, and begins ``s`` with :func:`start`. The
 candidates are the step's neighbour list where it holds all of i's neighbours
 (:func:`.neighbors.listed`), else the hash grid's cells within ``radius``; the list changes which
 candidates are visited, never the set of pairs summed, and the order of a sum is the order of
@@ -23,9 +25,63 @@ tested first, as ``not (r2 < radius^2)``: most grid candidates are out of range 
 after reading one position, and a non-finite distance is rejected too.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .neighbors import Members, NeighborList, grid_point, grid_reach, listed, same_member
+from .particles import Particles
+
+
+def _with_fields(cls, first, last=None):
+    """The Warp struct of ``cls`` with the fields ``first`` put before its own and ``last`` after."""
+    own = dict(cls.__dict__.get("__annotations__", {}))
+    clash = (set(first) | set(last or {})) & set(own)
+    if clash:
+        raise TypeError(f"{cls.__name__}: the pair loop declares {sorted(clash)} itself")
+    cls.__annotations__ = {**first, **own, **(last or {})}
+    return wp.struct(cls)
+
+
+def pair_inputs(cls=None, *, slack=True):
+    """Class decorator making the Warp struct ``inp`` of a pair pass, with the fields every pass
+    reads put first: ``count`` (int32 [1], the active particles), ``props`` (:class:`.Particles`,
+    the particle record: kind, body, diameter, volume, ...) and ``x`` (vec3 [capacity], m: the
+    positions the candidates are read from), then the pass's own fields, then (``slack=True``, for
+    ``pair_kernel(slack=True)``) ``grid_slack`` (float [1], m: how far x may be from the
+    positions the hash grid holds)."""
+
+    def make(c):
+        return _with_fields(c, {"count": wp.array(dtype=wp.int32), "props": Particles, "x": wp.array(dtype=wp.vec3)},
+                            {"grid_slack": wp.array(dtype=float)} if slack else None)
+
+    return make if cls is None else make(cls)
+
+
+def pair_sum(cls=None, *, filtered=True):
+    """Class decorator making the Warp struct ``s`` of a pair pass (its per-particle state), with
+    the fields the loop reads put first: ``x`` (vec3, m: the query centre), ``radius`` (float,
+    m: the query radius) and ``skip`` (int: 1 when ``begin`` wrote i's result itself), and
+    (``filtered=True``) i's ``kind`` and ``body`` (int), which the pair filters read; then the
+    pass's own fields. :func:`start` fills kind, body and skip."""
+
+    def make(c):
+        first = {"x": wp.vec3, "radius": float, "skip": int}
+        if filtered:
+            first.update({"kind": int, "body": int})
+        return _with_fields(c, first)
+
+    return make if cls is None else make(cls)
+
+
+@wp.func
+def start(s: Any, props: Particles, i: int):
+    """``s`` (a :func:`pair_sum` struct with kind and body) with particle i's kind and body and skip 0."""
+    t = s
+    t.kind = props.kind[i]
+    t.body = props.body[i]
+    t.skip = 0
+    return t
 
 
 def pair_kernel(name, inputs, outputs, state, begin, pair, finish, inactive=None, use_list=True, only=None, covered=None, slack=False):

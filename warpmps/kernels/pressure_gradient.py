@@ -21,23 +21,18 @@ import warp as wp
 
 from .artificial_viscosity import viscous_pressure
 from .common import DUMMY, MPSParams, interacts, is_moving, weight
-from .pair_loop import pair_kernel
-from .particles import Particles
+from .pair_loop import pair_inputs, pair_kernel, pair_sum, start
 
 
-@wp.struct
+@pair_inputs  # count, props, x: positions (m); grid_slack
 class Inputs:
-    count: wp.array(dtype=wp.int32)  # active particles [1]
     params: MPSParams
     mode: int  # 0 standard, 1 symmetric, 2 conservative
     alpha_rho_c_d: float  # artificial viscosity alpha rho0 c d0 (Pa s, :mod:`.artificial_viscosity`); 0: off
     d0: float  # reference diameter (m)
-    props: Particles
-    x: wp.array(dtype=wp.vec3)  # positions (m)
     v: wp.array(dtype=wp.vec3)  # velocities (m/s)
     p: wp.array(dtype=float)  # pressure (Pa)
     p_hat: wp.array(dtype=float)  # local minimum pressure (Pa), read in mode 0 only
-    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -45,13 +40,8 @@ class Outputs:
     a: wp.array(dtype=wp.vec3)  # -grad p / rho (m/s^2)
 
 
-@wp.struct
+@pair_sum  # x, radius: r_ei (m); skip, kind, body
 class Sum:
-    x: wp.vec3
-    radius: float  # r_ei (m)
-    skip: int
-    kind: int
-    body: int
     v: wp.vec3  # u_i (m/s)
     p: float  # p_i (Pa)
     p_ref: float  # p_hat_i (Pa, mode 0)
@@ -60,10 +50,7 @@ class Sum:
 
 @wp.func
 def begin(inp: Inputs, out: Outputs, i: int):
-    s = Sum()
-    s.kind = inp.props.kind[i]
-    s.body = inp.props.body[i]
-    s.skip = 0
+    s = start(Sum(), inp.props, i)
     if not is_moving(s.kind):
         out.a[i] = wp.vec3(0.0)
         s.skip = 1

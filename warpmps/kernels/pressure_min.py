@@ -9,18 +9,13 @@ The pairs are visited by the shared neighbour loop (:mod:`.pair_loop`).
 import warp as wp
 
 from .common import DUMMY, MPSParams, sees
-from .pair_loop import pair_kernel
-from .particles import Particles
+from .pair_loop import pair_inputs, pair_kernel, pair_sum, start
 
 
-@wp.struct
+@pair_inputs  # count, props, x: positions (m); grid_slack
 class Inputs:
-    count: wp.array(dtype=wp.int32)  # active particles [1]
     params: MPSParams
-    props: Particles
-    x: wp.array(dtype=wp.vec3)  # positions (m)
     p: wp.array(dtype=float)  # pressure (Pa)
-    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -28,23 +23,15 @@ class Outputs:
     p_hat: wp.array(dtype=float)  # local minimum pressure (Pa)
 
 
-@wp.struct
+@pair_sum  # x, radius: the query radius; skip, kind, body
 class Min:
-    x: wp.vec3
-    radius: float
-    skip: int
-    kind: int
-    body: int
     p: float  # the minimum so far (Pa)
 
 
 @wp.func
 def begin(inp: Inputs, out: Outputs, i: int):
-    s = Min()
-    s.kind = inp.props.kind[i]
-    s.body = inp.props.body[i]
+    s = start(Min(), inp.props, i)
     s.p = inp.p[i]
-    s.skip = 0
     if s.kind == DUMMY:  # no sums of its own
         out.p_hat[i] = s.p
         s.skip = 1

@@ -14,19 +14,14 @@ zero by symmetry; a particle pushed off its site is pulled back towards it.
 import warp as wp
 
 from .common import DUMMY, FLUID, MPSParams, sees, weight
-from .pair_loop import pair_kernel
-from .particles import Particles
+from .pair_loop import pair_inputs, pair_kernel, pair_sum, start
 
 
-@wp.struct
+@pair_inputs  # count, props, x: x* (m); grid_slack
 class Inputs:
-    count: wp.array(dtype=wp.int32)  # active particles [1]
     params: MPSParams
     coefficient: float  # C (dimensionless)
-    props: Particles
-    x: wp.array(dtype=wp.vec3)  # x* (m)
     n: wp.array(dtype=float)  # n* (dimensionless)
-    grid_slack: wp.array(dtype=float)  # [1] how far the positions x may be from those the hash grid holds (m; pair_loop's slack)
 
 
 @wp.struct
@@ -34,24 +29,18 @@ class Outputs:
     x_new: wp.array(dtype=wp.vec3)  # positions at t + dt (m), shifted in place
 
 
-@wp.struct
+@pair_sum  # x, radius: r_ei (m); skip, kind, body
 class Sum:
-    x: wp.vec3
-    radius: float  # r_ei (m)
-    skip: int
-    body: int
     g: wp.vec3  # the gradient sum (1/m)
 
 
 @wp.func
 def begin(inp: Inputs, out: Outputs, i: int):
-    s = Sum()
-    s.skip = 0
-    if inp.props.kind[i] != FLUID or inp.n[i] < inp.params.beta * inp.params.n0:
+    s = start(Sum(), inp.props, i)
+    if s.kind != FLUID or inp.n[i] < inp.params.beta * inp.params.n0:
         s.skip = 1
         return s
     s.x = inp.x[i]
-    s.body = inp.props.body[i]
     s.radius = inp.params.re_ratio * inp.props.diameter[i]
     s.g = wp.vec3(0.0)
     return s

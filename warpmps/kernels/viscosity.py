@@ -13,16 +13,12 @@ neighbour loop (:mod:`.pair_loop`).
 import warp as wp
 
 from .common import DUMMY, MPSParams, interacts, is_moving, weight
-from .pair_loop import pair_kernel
-from .particles import Particles
+from .pair_loop import pair_inputs, pair_kernel, pair_sum, start
 
 
-@wp.struct
+@pair_inputs(slack=False)  # count, props, x: positions (m)
 class Inputs:
-    count: wp.array(dtype=wp.int32)  # active particles [1]
     params: MPSParams
-    props: Particles
-    x: wp.array(dtype=wp.vec3)  # positions (m)
     v: wp.array(dtype=wp.vec3)  # velocities (m/s)
 
 
@@ -31,13 +27,8 @@ class Outputs:
     a: wp.array(dtype=wp.vec3)  # nu <lap u> (m/s^2)
 
 
-@wp.struct
+@pair_sum  # x, radius: the query radius; skip, kind, body
 class Sum:
-    x: wp.vec3
-    radius: float
-    skip: int
-    kind: int
-    body: int
     v: wp.vec3  # u_i (m/s)
     re: float  # r_ei (m)
     volume: float  # V_i (m^3)
@@ -47,10 +38,7 @@ class Sum:
 
 @wp.func
 def begin(inp: Inputs, out: Outputs, i: int):
-    s = Sum()
-    s.kind = inp.props.kind[i]
-    s.body = inp.props.body[i]
-    s.skip = 0
+    s = start(Sum(), inp.props, i)
     if not is_moving(s.kind):
         out.a[i] = wp.vec3(0.0)
         s.skip = 1

@@ -24,18 +24,14 @@ import warp as wp
 from .common import DUMMY, FLUID, N_COUNTERS, NO_TRIP, WALL, MPSParams, weight
 from .inflow import C_WALL_CORRECTIONS
 from .neighbors import listed_static
-from .pair_loop import pair_kernel
-from .particles import Particles
+from .pair_loop import pair_inputs, pair_kernel, pair_sum
 
 wp.set_module_options({"enable_backward": False})  # forward only: nothing differentiates the step; adjoints would double compile time
 
 
-@wp.struct
+@pair_inputs(slack=False)  # count, props, x: x* (m): where the walls and dummies are
 class Inputs:
-    count: wp.array(dtype=wp.int32)  # active particles [1]
     params: MPSParams
-    props: Particles
-    x: wp.array(dtype=wp.vec3)  # x* (m): where the walls and dummies are
     x_new: wp.array(dtype=wp.vec3)  # positions at t + dt (m), checked
 
 
@@ -46,11 +42,8 @@ class Outputs:
     corrections: wp.array(dtype=wp.int32)  # this step's corrections of member m (0 alone) at [m]
 
 
-@wp.struct
+@pair_sum(filtered=False)  # x, radius: r_w (m); skip
 class Sum:
-    x: wp.vec3
-    radius: float  # r_w (m)
-    skip: int
     n: wp.vec3  # the gradient sum
     cell: int  # the boundary particle whose cell holds x_i, or -1
 
