@@ -379,3 +379,36 @@ def test_every_kernel_is_compiled_forward_only():
                 found += 1
                 assert k.module.options.get("enable_backward") is False, f"warpmps.kernels.{info.name}.{name} is built with adjoints"
     assert found >= 40, found  # the step's kernels and the pair passes (module="unique") were all seen
+
+
+def _nvrtc_archs():
+    try:
+        from warp._src import context  # Warp's runtime: the architectures its NVRTC compiles for
+    except ImportError:
+        return ()
+    return tuple(getattr(context.runtime, "nvrtc_supported_archs", ()) or ())
+
+
+@pytest.mark.skipif(90 not in _nvrtc_archs(), reason="this Warp has no NVRTC for sm_90")
+def test_every_kernel_module_compiles_for_cuda(tmp_path):
+    """The CUDA code of every kernel module compiles for sm_90 (H100, H200) with the NVRTC in
+    Warp's wheel, on a machine without a GPU: the only CUDA check a CPU-only CI can make (the
+    CUDA variants of the other tests run where a GPU is). About 30 s on one 2.0 GHz core."""
+    import importlib
+    import pkgutil
+
+    import warpmps.kernels as kernels
+    from warpmps import runtime
+
+    py = [importlib.import_module(f"warpmps.kernels.{m.name}") for m in pkgutil.iter_modules(kernels.__path__)]
+    mods = [m for m in runtime.warp_modules(py) if m.kernels]
+    assert len(mods) >= 25, [m.name for m in mods]  # the package's modules and the pair passes' own
+    failed = {}
+    for m in mods:
+        try:
+            paths = wp.compile_aot_module(m, arch=90, module_dir=str(tmp_path))
+        except Exception as e:  # noqa: BLE001  (every module is tried; the failures are named together)
+            failed[m.name] = f"{type(e).__name__}: {e}"[:500]
+            continue
+        assert paths and all(p.stat().st_size > 0 for p in paths), m.name
+    assert not failed, failed

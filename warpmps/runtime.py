@@ -99,6 +99,26 @@ class _native_stderr_filtered:
         return False
 
 
+def warp_modules(modules) -> list:
+    """The Warp modules of the Python modules ``modules``: each one's own, and those of its kernels
+    made with ``module="unique"`` (the pair passes of kernels/pair_loop.py, one Warp module each,
+    which would otherwise compile one after another at the first step)."""
+    wp = init()
+    out = {}
+    for m in modules:
+        own = wp.get_module(m.__name__)
+        out[id(own)] = own
+        for v in vars(m).values():
+            if isinstance(v, wp.Kernel) and v.module is not own:
+                out[id(v.module)] = v.module
+    return list(out.values())
+
+
+def loaded_modules(device) -> list:
+    """Names of the Python modules whose kernels :func:`load_kernels` has loaded for ``device``."""
+    return sorted(name for dev, name in _loaded if dev == str(device))
+
+
 def load_kernels(device, modules):
     """Load (and on a cold cache compile) the kernel modules ``modules`` (Python modules holding
     Warp kernels) for ``device``, in parallel. On a warm cache this takes milliseconds; when it
@@ -109,29 +129,20 @@ def load_kernels(device, modules):
     todo = [m for m in dict.fromkeys(modules) if (key, m.__name__) not in _loaded]
     if not todo:
         return 0.0
-    # a Python module's Warp modules: its own, and those of kernels made with module="unique"
-    # (the pair passes of kernels/pair_loop.py: one Warp module each, which would otherwise
-    # compile one after another at the first step)
-    warp_modules = {}
-    for m in todo:
-        own = wp.get_module(m.__name__)
-        warp_modules[id(own)] = own
-        for v in vars(m).values():
-            if isinstance(v, wp.Kernel) and v.module is not own:
-                warp_modules[id(v.module)] = v.module
+    mods = warp_modules(todo)
     t0 = time.perf_counter()
     said = threading.Event()
 
     def announce():
         said.set()
         where = getattr(wp.config, "kernel_cache_dir", None)
-        _notice(f"compiling {len(warp_modules)} Warp kernel modules for {key} (once per machine and Warp version; cached in {where}) ...")
+        _notice(f"compiling {len(mods)} Warp kernel modules for {key} (once per machine and Warp version; cached in {where}) ...")
 
     timer = threading.Timer(0.5, announce)
     timer.daemon = True
     timer.start()
     try:
-        wp.force_load(device=device, modules=list(warp_modules.values()), max_workers=max(1, min(8, os.cpu_count() or 1)))
+        wp.force_load(device=device, modules=mods, max_workers=max(1, min(8, os.cpu_count() or 1)))
     finally:
         timer.cancel()
     elapsed = time.perf_counter() - t0
