@@ -56,7 +56,7 @@ def main(argv=None):
     from warpmps import runtime
 
     wp = runtime.init()
-    mods = [(m.name, m) for m in runtime.warp_modules(python_modules(args.case, args.all)) if m.kernels]  # (a module of functions alone has nothing to compile)
+    mods = [(m.name, m) for m in runtime.warp_modules(python_modules(args.case, args.all))]
     rows, failed = [], []
     with tempfile.TemporaryDirectory(prefix="warpmps_aot_") as tmp:
         t_all = time.perf_counter()

@@ -75,13 +75,17 @@ def test_compile_notice_says_what_and_how_long(monkeypatch, capsys):
     and one how long it took; on a warm cache (milliseconds) nothing is printed. Only the modules
     of the scene's step are loaded: a dam break loads no rigid-body kernels. The pair passes'
     own Warp modules (kernels/pair_loop.py makes each with module="unique") are in the same
-    parallel load, not compiled one by one at the first step."""
+    parallel load, not compiled one by one at the first step, and a Python module's own Warp
+    module without kernels is not loaded at all."""
     wp = runtime.init()
     real = wp.force_load
     asked = []
 
+    empty = []
+
     def slow(*a, **k):
         asked.extend(m.name for m in k["modules"])
+        empty.extend(m.name for m in k["modules"] if not m.kernels)  # Warp would compile these for nothing
         time.sleep(0.8)
         return real(*a, **k)
 
@@ -91,7 +95,7 @@ def test_compile_notice_says_what_and_how_long(monkeypatch, capsys):
     monkeypatch.setattr(wp, "force_load", slow)
     elapsed = sim.solver.load_modules()
     err = capsys.readouterr().err
-    assert f"compiling {len(set(asked))} Warp kernel modules for cpu" in err
+    assert f"compiling {len(set(asked))} Warp kernel modules for cpu" in err and not empty, empty
     assert f"compiled the kernels in {elapsed:.1f} s" in err and elapsed >= 0.8
     assert "warpmps.kernels.pressure" in asked and "warpmps.kernels.rigid" not in asked and "warpmps.kernels.friction" not in asked
     for term in ("number_density", "pressure_gradient", "viscosity", "collision"):  # the pair passes' unique modules

@@ -102,7 +102,9 @@ class _native_stderr_filtered:
 def warp_modules(modules) -> list:
     """The Warp modules of the Python modules ``modules``: each one's own, and those of its kernels
     made with ``module="unique"`` (the pair passes of kernels/pair_loop.py, one Warp module each,
-    which would otherwise compile one after another at the first step)."""
+    which would otherwise compile one after another at the first step). A module without kernels
+    is left out: Warp would still compile it, for nothing (0.1-0.3 s each on a 2-core CPU; seven
+    of the bridge step's 30)."""
     wp = init()
     out = {}
     for m in modules:
@@ -111,7 +113,7 @@ def warp_modules(modules) -> list:
         for v in vars(m).values():
             if isinstance(v, wp.Kernel) and v.module is not own:
                 out[id(v.module)] = v.module
-    return list(out.values())
+    return [m for m in out.values() if m.kernels]
 
 
 def loaded_modules(device) -> list:
