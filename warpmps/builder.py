@@ -195,8 +195,8 @@ class SceneBuilder:
         self._lattice_dims = max(self._lattice_dims, lattice_dims(counts))
 
     def _check_lattice_of_solids(self, shape3, span):
-        """_check_lattice on the solids' box; a refusal names the box's size and, where a mesh is
-        among the solids, the largest mesh and the unit its file was read in (a mesh drawn in
+        """_check_lattice on the solids' box; a refusal names the box's size and, where a mesh spans
+        at least half of it, the largest mesh and the unit its file was read in (a mesh drawn in
         millimetres and read as metres is the usual cause of an enormous box)."""
         from . import geometry
 
@@ -207,11 +207,11 @@ class SceneBuilder:
             if cells > 2e8:
                 raise ConfigError(f"the solids span {shape3} lattice cells at d0 = {self.d0:g} m ({cells:.3g}): allowed up to 2e8; use a larger d0")
         except ConfigError as e:
-            meshes = [(float(np.max(np.ptp(s.mesh.vertices, axis=0))), s.name) 
-                      for s in [r[0] for r in self._solids + self._fluids] if isinstance(s, geometry.MeshSolid)]
-            if not meshes:
+            shapes = [entry[0] for entry in self._solids + self._fluids]
+            meshes = [(float(np.max(np.ptp(m.mesh.vertices, axis=0))), m.name) for m in shapes if isinstance(m, geometry.MeshSolid)]
+            size, name = max(meshes, default=(0.0, None))
+            if size < 0.5 * float(np.max(span)):  # no mesh, or none that makes the box this large: no unit hint
                 raise
-            size, name = max(meshes)
             raise ConfigError(f"{e}. The largest mesh, {name!r}, is {size:.4g} m across: STL, OBJ and PLY files carry no unit "
                               "and are read as metres, so a mesh drawn in millimetres needs MeshSolid(..., scale=0.001)") from None
 
