@@ -209,7 +209,7 @@ class SceneBuilder:
         except ConfigError as e:
             shapes = [entry[0] for entry in self._solids + self._fluids]
             meshes = [(float(np.max(np.ptp(m.mesh.vertices, axis=0))), m.name) for m in shapes if isinstance(m, geometry.MeshSolid)]
-            size, name = max(meshes, default=(0.0, None))
+            size, name = max(meshes, default=(0.0, None), key=lambda m: m[0])  # by size alone: names may be None
             if size < 0.5 * float(np.max(span)):  # no mesh, or none that makes the box this large: no unit hint
                 raise
             raise ConfigError(f"{e}. The largest mesh, {name!r}, is {size:.4g} m across: STL, OBJ and PLY files carry no unit "
