@@ -13,7 +13,7 @@ import pytest
 
 import warpmps
 from warpmps import runtime
-from warpmps.config import SOUND_COURANT_BOUND
+from warpmps.config import DT_MIN, SOUND_COURANT_BOUND
 from warpmps.params import attribute_docs, parameters
 
 HEAVY = ("warp", "h5py", "pxr", "matplotlib")
@@ -172,7 +172,7 @@ def test_optional_parameter_ranges_are_listed_at_a_none_default():
     assert rows["speed_limit"].allowed == "None or (0, inf)"
     # a fixed dt's bound, SOUND_COURANT_BOUND d0 / c, at the case's d0 and sound speed
     case = warpmps.make_case("hydrostatic")
-    assert rows["dt"].allowed == f"None or (0, {SOUND_COURANT_BOUND * case.scene.d0 / case.solver.sound_speed:g}]"
+    assert rows["dt"].allowed == f"None or [{DT_MIN:g}, {SOUND_COURANT_BOUND * case.scene.d0 / case.solver.sound_speed:g}]"
     warpmps.make_case("hydrostatic", probe_radius=0.2)
     with pytest.raises(warpmps.ConfigError, match=r"probe_radius = 0.01 is out of range: allowed \[0.02, 0.2\]"):
         warpmps.make_case("hydrostatic", probe_radius=0.01)

@@ -171,6 +171,8 @@ class Batch(StateClock):
         r_max, skin = list_reach(first.model.params, cfg)
         layout = member_layout(first.model, self.count, r_max + skin)
         # a hash grid with about eight cells for every member cell, so that members rarely share one
+        if grid_dim is not None and (isinstance(grid_dim, (bool, np.bool_)) or not isinstance(grid_dim, (int, np.integer))):
+            raise ConfigError(f"grid_dim = {grid_dim!r} must be an integer in [8, 1024] (hash-grid cells per axis), or None")
         if grid_dim is None:
             cell = cell_size(first.model.params, cfg)
             size = np.array(first.model.domain_hi) - np.array(first.model.domain_lo)
@@ -435,6 +437,8 @@ def auto_batch_size(sim, wanted, device=None):
     so members run one after another, or in worker processes)."""
     from . import memory
 
+    if isinstance(wanted, (bool, np.bool_)) or not isinstance(wanted, (int, np.integer)) or wanted < 1:
+        raise ConfigError(f"wanted = {wanted!r} must be an integer >= 1 (the most members to batch)")
     dev = wp.get_device(device or sim.device)
     if not dev.is_cuda:
         return 1

@@ -27,6 +27,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .config import check_range
+from .memory import check_lattice
 
 
 @dataclass(frozen=True)
@@ -70,8 +71,11 @@ def quat_to_matrix(q):
 
 def quat_from_axis_angle(axis, angle):
     """Unit quaternion (x, y, z, w) of a rotation by angle (rad) about axis."""
-    a = np.asarray(axis, np.float64)
-    a = a / np.linalg.norm(a)
+    a = np.asarray(axis, np.float64).reshape(-1)
+    norm = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
+    if not (math.isfinite(norm) and norm > 0.0) or not math.isfinite(angle):
+        raise ValueError(f"quat_from_axis_angle: axis = {axis!r}, angle = {angle!r}: give a finite non-zero axis (3 numbers) and a finite angle (rad)")
+    a = a / norm
     s = math.sin(0.5 * angle)
     return np.array([a[0] * s, a[1] * s, a[2] * s, math.cos(0.5 * angle)])
 
@@ -98,6 +102,12 @@ def body_mass_properties(shape: BodyShape):
 
 def box_shape(size, d, density):
     """A box of particles of diameter d filling size = (lx, ly, lz) (m), centred on the origin."""
+    check_range("d", d, 0.0, None, lo_open=True)
+    if len(size) != 3:
+        raise ValueError(f"size = {size!r} must be three lengths (m)")
+    for v in size:
+        check_range("size", v, 0.0, None, lo_open=True)
+    check_lattice([float(v) / d for v in size], d, f"a box {' x '.join(f'{float(v):g}' for v in size)} m")
     n = [max(1, int(round(float(v) / d))) for v in size]
     axes = [(np.arange(k) - 0.5 * (k - 1)) * d for k in n]
     g = np.meshgrid(*axes, indexing="ij")
@@ -163,8 +173,8 @@ class LogParams:
 
     def __post_init__(self):
         check_range("d0", self.d0, 0.0, None, lo_open=True)
-        check_range("trunk_length", self.trunk_length, self.d0, None)
-        check_range("trunk_diameter", self.trunk_diameter, self.d0, None)
+        check_range("trunk_length", self.trunk_length, self.d0, None, set_by="at least d0")
+        check_range("trunk_diameter", self.trunk_diameter, self.d0, None, set_by="at least d0")
         check_range("root_length", self.root_length, 0.0, None)
         check_range("roots", self.roots, 0, 12)
         check_range("root_spread", self.root_spread, 0.0, 1.0)
@@ -188,6 +198,9 @@ def quat_mul(a, b):
 def log_shape(p: LogParams = LogParams(), rho0=1000.0):
     """The log of :class:`LogParams`: trunk from x = 0 to trunk_length, roots beyond (+x)."""
     d = p.d0
+    what = f"a log {p.trunk_length:g} m long and {p.trunk_diameter:g} m across"
+    check_lattice([p.trunk_length / d, p.trunk_diameter / d, p.trunk_diameter / d], d, what)  # before any array
+    check_lattice([3 * p.roots * p.root_length * math.sqrt(1.0 + p.root_spread**2) / d], d, f"{p.roots} roots {p.root_length:g} m long")
     n = max(1, int(round(p.trunk_diameter / d)))
     c = (np.arange(n) - 0.5 * (n - 1)) * d
     yy, zz = np.meshgrid(c, c, indexing="ij")

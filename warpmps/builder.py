@@ -229,6 +229,7 @@ class SceneBuilder:
 
     def add_fluid_block(self, lo, hi, velocity=None):
         """Water particles filling the box [lo, hi) (m)."""
+        lo, hi = _box("add_fluid_block", lo, hi)
         return self.add_particles(self.lattice(lo, hi), "fluid", velocity=velocity)
 
     def add_tank(self, lo, hi, wall_layers=1, dummy_layers=2, open_top=True):
@@ -236,8 +237,8 @@ class SceneBuilder:
         a lid. Layer 1..wall_layers (counted outward, Chebyshev distance in cells) are wall
         particles, the next dummy_layers are dummy particles."""
         d = self.d0
-        lo = np.asarray(lo, np.float64)
-        hi = np.asarray(hi, np.float64)
+        lo, hi = _box("add_tank", lo, hi)
+        _check_layers(wall_layers, dummy_layers)
         layers = wall_layers + dummy_layers
         self._check_lattice([float(hi[a] - lo[a]) / d + 2 * layers for a in range(3)], "the tank")
         n_in = np.round((hi - lo) / d).astype(int)
@@ -275,11 +276,7 @@ class SceneBuilder:
             raise ValueError("add_solid after build_solids: add every solid before the solids are filled")
         if not hasattr(shape, "inside") or not hasattr(shape, "bounds"):
             raise ValueError(f"shape = {shape!r} must be a warpmps.geometry shape (bounds() and inside(points, device))")
-        for nm, val in (("wall_layers", wall_layers), ("dummy_layers", dummy_layers)):
-            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 0 or val > 8:
-                raise ValueError(f"{nm} = {val!r} is out of range: allowed integers 0..8")
-        if wall_layers < 1:
-            raise ValueError(f"wall_layers = {wall_layers!r} is out of range: allowed integers 1..8")
+        _check_layers(wall_layers, dummy_layers)
         name = name or getattr(shape, "name", None) or f"solid_{len(self._solids)}"
         if name in {s[1] for s in self._solids}:
             raise ValueError(f"solid name {name!r} is used twice: give each solid its own name")
@@ -495,3 +492,21 @@ class SceneBuilder:
         state = State(model, x, np.concatenate(self._v), body_q=[b["q"] for b in self.bodies] or None,
                       body_v=[b["v"] for b in self.bodies] or None, body_w=[b["w"] for b in self.bodies] or None, body_L=[b["L"] for b in self.bodies] or None)
         return model, state
+
+
+def _check_layers(wall_layers, dummy_layers):
+    """Wall layers: an integer 1..8; dummy layers: an integer 0..8 (ConfigError otherwise)."""
+    for nm, val, lo in (("wall_layers", wall_layers, 1), ("dummy_layers", dummy_layers, 0)):
+        if isinstance(val, (bool, np.bool_)) or not isinstance(val, (int, np.integer)) or not lo <= val <= 8:
+            raise ConfigError(f"{nm} = {val!r} is out of range: allowed integers {lo}..8")
+
+
+def _box(label, lo, hi):
+    """lo, hi as float64 [3] arrays of finite corners with hi > lo on every axis (m)."""
+    try:
+        a, b = np.asarray(lo, np.float64).reshape(-1), np.asarray(hi, np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        a = b = np.zeros(0)
+    if a.shape != (3,) or b.shape != (3,) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and np.all(b > a)):
+        raise ConfigError(f"{label}: lo = {lo!r}, hi = {hi!r}: give two corners of three finite coordinates (m) with hi > lo on every axis")
+    return a, b

@@ -53,7 +53,7 @@ def _parser():
     r.add_argument("--out", default=None, help="output directory (default: ./out, or beside the run file of --restart)")
     r.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the case's)")
     r.add_argument("--d0", type=float, default=None, help="particle diameter in metres (default: the case's)")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a scene or solver parameter (repeatable)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a scene or solver parameter (repeatable); KEY=none (or KEY=) gives an optional one its default")
     r.add_argument("--quiet", action="store_true", help="print nothing but the closing line (or an error)")
     r.add_argument("--no-usd", action="store_true", help="do not write DIR/CASE.usdc")
     r.add_argument("--fps", type=float, default=None, help="USD frame rate (default: the largest rate <= 50 that the output interval divides)")
@@ -194,10 +194,18 @@ def _export_usd(args):
     if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
         raise _UserError(f"--fps = {args.fps!r} must be > 0")
     kinds = tuple(k.strip() for k in args.usd_kinds.split(",") if k.strip())
+    if not kinds:
+        raise _UserError(f"--usd-kinds = {args.usd_kinds!r} names no particle kind: give one or more of {', '.join(KIND_NAMES)}")
     for k in kinds:
         if k not in KIND_NAMES:
             raise _UserError(f"--usd-kinds: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")
     codes = [KIND_NAMES[k] for k in kinds]
+    try:
+        color_range = _color_range(args.usd_color_range, "--usd-color-range")
+    except ConfigError as e:
+        raise _UserError(str(e)) from None
+    if args.out is not None and os.path.splitext(args.out)[1].lower() not in USD_SUFFIXES:
+        raise _UserError(f"--out = {args.out!r}: a USD file is named .usdc (binary), .usda (text) or .usd")
     stem, frames_path = _frames_beside(args.run)
     try:
         with h5py.File(args.run, "r") as f:
@@ -261,7 +269,7 @@ def _export_usd(args):
         radii = np.where(np.asarray(reach) > 0, reach, max(reach, default=0.0))  # a body without particles at the checkpoint: the largest
 
         w = UsdWriter(out, fps, kinds=kinds, run_id=None if run_id is None else str(run_id), color=args.usd_color,
-                      color_range=_color_range(args.usd_color_range, "--usd-color-range"))
+                      color_range=color_range)
         w.begin_arrays(x[wall], d[wall], [(nm, rest[body == k], d[body == k]) for k, nm in enumerate(names)], slope_angle=slope,
                        boundary_part=part_names_of(pid[wall], part_of_id, part_names))
         for t, rows, bp, bo in read_frames(frames_path):
@@ -297,6 +305,10 @@ def _command(name):
         return globals()[target]
     module, func = target.split(":")
     return getattr(importlib.import_module(module, __package__), func)
+
+
+USD_SUFFIXES = (".usdc", ".usda", ".usd")
+"""The file names export-usd writes (what pxr's Sdf.Layer makes a stage of, bar the .usdz package)."""
 
 
 def _color_range(text, option="--usd-color-range"):

@@ -28,6 +28,11 @@ import numpy as np
 # the largest value the two validation cases passed.
 SOUND_COURANT_BOUND = 0.5
 
+# The smallest time step accepted (s). The step dt is float32 on the device: a step from tiny
+# numbers (dt_max = 1e-45, or courant_sound d0 / c with c = 1e30 m/s) rounds to 0 and the run
+# would never end. Below 1 ns no hydraulic case at any d0 the scenes accept needs to go.
+DT_MIN = 1.0e-9
+
 
 class ConfigError(ValueError):
     """A configuration value is invalid; the message names the parameter and the allowed range."""
@@ -81,14 +86,14 @@ def check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, set
         raise ConfigError(f"{name} = {value!r} is out of range: allowed {range_text(lo, hi, lo_open, hi_open)}{why}")
 
 
-def check_optional_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False):
+def check_optional_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, set_by=None):
     """None, or check_range: the range is recorded (with None allowed) even when value is None,
     so :func:`warpmps.parameters` shows it at a None default."""
     _record(name, ("none",))
     if value is None:
         _record(name, ("range", lo, hi, lo_open, hi_open))
         return
-    check_range(name, value, lo, hi, lo_open, hi_open)
+    check_range(name, value, lo, hi, lo_open, hi_open, set_by)
 
 
 def check_choice(name, value, choices):
@@ -269,12 +274,12 @@ class SolverConfig:
         restitution: restitution coefficient of the collision model.
         dt_mode: time step from the stability limits (adaptive), or fixed at dt. With
             ``"adaptive"`` dt follows the CFL, sound-speed and viscous limits, on the device.
-        dt [s]: the fixed time step; None, or > 0 and at most 0.5 d0 / c. Required with
-            dt_mode="fixed".
+        dt [s]: the fixed time step; None, or in [1e-9, 0.5 d0 / c]. Required with
+            dt_mode="fixed", refused without it.
         courant: flow-speed CFL number, dt <= courant d0 / u_max.
-        courant_sound: sound-speed number, dt <= courant_sound d0 / c.
+        courant_sound: sound-speed number, dt <= courant_sound d0 / c (that step must be >= 1e-9 s).
         courant_viscous: viscous number, dt <= courant_viscous d0^2 / nu.
-        dt_max [s]: largest adaptive step.
+        dt_max [s]: largest adaptive step; >= 1e-9 (DT_MIN, as for every step).
         speed_limit [m/s]: guard bound on particle speed; None (the sound speed), or > 0.
         wall_penetration: "on" (a water particle whose new position lies inside a wall or dummy
             cell is put back on the solid's surface, kernels/wall_penetration.py) or "off".
@@ -390,11 +395,14 @@ class SolverConfig:
         if self.dt_mode == "fixed":
             if self.dt is None:
                 raise ConfigError("dt must be given (s, > 0) when dt_mode = 'fixed'")
-        check_optional_range("dt", self.dt, 0.0, None, lo_open=True)
+        elif self.dt is not None:
+            raise ConfigError(f"dt = {self.dt!r} s is used only with dt_mode = 'fixed' (dt_mode is 'adaptive'): "
+                              "give dt_mode = 'fixed' too, or leave dt out and cap the adaptive step with dt_max")
+        check_optional_range("dt", self.dt, DT_MIN, None)
         check_range("courant", self.courant, 0.0, 1.0, lo_open=True)
         check_range("courant_sound", self.courant_sound, 0.0, SOUND_COURANT_BOUND, lo_open=True)
         check_range("courant_viscous", self.courant_viscous, 0.0, 0.25, lo_open=True)
-        check_range("dt_max", self.dt_max, 0.0, None, lo_open=True)
+        check_range("dt_max", self.dt_max, DT_MIN, None)
         check_optional_range("speed_limit", self.speed_limit, 0.0, None, lo_open=True)
         check_choice("wall_penetration", self.wall_penetration, ("on", "off"))
         check_choice("on_escape", self.on_escape, ("remove", "stop"))
@@ -411,12 +419,29 @@ class SolverConfig:
         check_range("neighbor_list_size", self.neighbor_list_size, 0, 1024)
         check_range("neighbor_skin", self.neighbor_skin, 0.0, 1.0, lo_open=True)
         check_choice("neighbor_rebuild", self.neighbor_rebuild, ("every_step", "when_moved"))
+        if self.term_options:  # names and options checked here, before any build (the solver uses the same check)
+            from .solver import term_options_of
+
+            term_options_of(self.term_options)
 
     def check_time_step(self, d0: float, sound_speed: float):
         """Reject a fixed dt above the stability bound SOUND_COURANT_BOUND d0 / c (the bound is
         recorded for :func:`warpmps.parameters` whatever the mode)."""
         bound = SOUND_COURANT_BOUND * d0 / sound_speed
-        _record("dt", ("range", 0.0, bound, True, False))
+        _record("dt", ("range", DT_MIN, bound, False, False))
+        if self.dt_mode == "adaptive":
+            sound = self.courant_sound * d0 / sound_speed
+            if sound < DT_MIN:
+                raise ConfigError(f"the sound-speed step courant_sound d0 / c = {self.courant_sound:g} x {d0:g} m / {sound_speed:g} m/s "
+                                  f"= {sound:.3g} s is below {DT_MIN:g} s: raise courant_sound (allowed (0, {SOUND_COURANT_BOUND:g}]) "
+                                  "or lower the sound speed c (sound_speed; when not given, 10x the case's reference flow speed, "
+                                  "which its sizes set)")
+            if self.nu > 0.0:
+                viscous = self.courant_viscous * d0 * d0 / self.nu
+                if viscous < DT_MIN:
+                    raise ConfigError(f"the viscous step courant_viscous d0^2 / nu = {self.courant_viscous:g} x ({d0:g} m)^2 / "
+                                      f"{self.nu:g} m^2/s = {viscous:.3g} s is below {DT_MIN:g} s: lower nu or raise courant_viscous "
+                                      "(allowed (0, 0.25])")
         if self.dt_mode == "fixed":
             if self.dt > bound * (1.0 + 1e-9):
                 raise ConfigError(
@@ -426,7 +451,8 @@ class SolverConfig:
 
 
 def parse_value(name: str, text: str, annotation):
-    """Turn the text of ``--set name=text`` into a value of the field's type."""
+    """Turn the text of ``--set name=text`` into a value of the field's type. For an optional field
+    (default None) the text ``none``, ``null`` or nothing at all gives None: the case's default."""
     ann = annotation if not isinstance(annotation, str) else eval(annotation, vars(typing))  # noqa: S307
     origin = typing.get_origin(ann)
     args = typing.get_args(ann)

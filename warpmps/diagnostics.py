@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .config import check_range
+from .config import ConfigError, check_range
 from .kernels import channel_gauges, deck_force, gauges, probes
 from .model import KIND_NAMES
 from .solver import Stage
@@ -44,6 +44,29 @@ class Diagnostic:
         raise NotImplementedError
 
 
+def _points(label, value, count=None):
+    """value as a float array [K, 3] of finite coordinates (m); ConfigError naming label otherwise."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{label} = {value!r}: give points as (x, y, z) coordinates (m)") from None
+    if a.size == 0 or a.size % 3 or not np.all(np.isfinite(a)):
+        raise ConfigError(f"{label} = {value!r}: give one or more points of three finite coordinates (m)")
+    return a.reshape(-1, 3)
+
+
+def _vector(label, value, nonzero=False):
+    """value as three finite numbers (a tuple of floats); ConfigError naming label otherwise."""
+    try:
+        v = tuple(float(c) for c in value)
+    except (TypeError, ValueError):
+        v = ()
+    if len(v) != 3 or not all(math.isfinite(c) for c in v) or (nonzero and not any(v)):
+        need = "three finite numbers, not all 0" if nonzero else "three finite numbers"
+        raise ConfigError(f"{label} = {value!r}: give {need}")
+    return v
+
+
 class ProbePressure(Diagnostic):
     """Water pressure at fixed points, time-averaged over each output interval (Pa).
 
@@ -66,7 +89,14 @@ class ProbePressure(Diagnostic):
     def __init__(self, points, depths, radius=None):
         if radius is not None:
             check_range("radius", radius, 0.0, None, lo_open=True)
-        self.points = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        points = _points("ProbePressure points", points)
+        try:
+            depths = np.asarray(depths, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise ConfigError(f"ProbePressure depths = {depths!r}: give one depth (m) per point") from None
+        if len(depths) != len(points) or not np.all(np.isfinite(depths)):
+            raise ConfigError(f"ProbePressure depths = {depths.tolist()!r}: give one finite depth (m) per point ({len(points)} points)")
+        self.points = points.astype(np.float32)
         self.radius = 0.0 if radius is None else float(radius)
         weight = "MPS weight (eq. 7) within r_e" if radius is None else f"Wendland C2 weight, support radius {self.radius:g} m"
         self.attrs = {"depths": np.asarray(depths, dtype=np.float64), "points": self.points.astype(np.float64),
@@ -120,8 +150,10 @@ class WaterLevel(Diagnostic):
     modules = (gauges,)
 
     def __init__(self, name, bed_points, half_width, top):
+        check_range("WaterLevel half_width", half_width, 0.0, None, lo_open=True)
+        check_range("WaterLevel top", top, 0.0, None, lo_open=True)
         self.name = name
-        self.bed_points = np.asarray(bed_points, dtype=np.float32).reshape(-1, 3)
+        self.bed_points = _points("WaterLevel bed_points", bed_points).astype(np.float32)
         self.half_width = float(half_width)
         self.top = float(top)
         self.attrs = {"bed_points": self.bed_points.astype(np.float64), "half_width": self.half_width,
@@ -150,8 +182,9 @@ class FrontPosition(Diagnostic):
     units = "m"
 
     def __init__(self, origin, direction, band):
-        self.origin = tuple(float(v) for v in origin)
-        self.direction = tuple(float(v) for v in direction)
+        self.origin = _vector("FrontPosition origin", origin)
+        self.direction = _vector("FrontPosition direction", direction, nonzero=True)
+        check_range("FrontPosition band", band, 0.0, None, lo_open=True)
         self.band = float(band)
         self.attrs = {"origin": np.asarray(self.origin), "direction": np.asarray(self.direction), "band": self.band}
         self._front = None
@@ -261,6 +294,11 @@ class ChannelLevel(Diagnostic):
     modules = (channel_gauges,)
 
     def __init__(self, name, x_center, length, y0, y1, d):
+        check_range("ChannelLevel d", d, 0.0, None, lo_open=True)
+        check_range("ChannelLevel length", length, 0.0, None, lo_open=True)
+        check_range("ChannelLevel x_center", x_center)
+        check_range("ChannelLevel y0", y0)
+        check_range("ChannelLevel y1", y1, y0, None, lo_open=True, set_by="above y0")
         self.name = name
         self.d = float(d)
         self.nx = max(1, int(round(length / d)))
@@ -290,6 +328,10 @@ class SectionDischarge(Diagnostic):
     units = "m^3/s"
 
     def __init__(self, x_s, length, y0, y1):
+        check_range("SectionDischarge x_s", x_s)
+        check_range("SectionDischarge length", length, 0.0, None, lo_open=True)
+        check_range("SectionDischarge y0", y0)
+        check_range("SectionDischarge y1", y1, y0, None, lo_open=True, set_by="above y0")
         self.x_s, self.length, self.y0, self.y1 = float(x_s), float(length), float(y0), float(y1)
         self.attrs = {"x": self.x_s, "slab_length": self.length, "method": "sum of V_j u_j,x over water in the slab / slab length"}
         self._flux = None

@@ -50,6 +50,12 @@ class Outflow:
     y_lo <= y <= y_hi or below z_floor (m)."""
 
     def __init__(self, x_out, z_out, x_far=None, x_back=None, y_lo=None, y_hi=None, z_floor=None):
+        from .config import ConfigError
+
+        for nm, v in (("x_out", x_out), ("z_out", z_out), ("x_far", x_far), ("x_back", x_back), ("y_lo", y_lo), ("y_hi", y_hi),
+                      ("z_floor", z_floor)):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v)):
+                raise ConfigError(f"Outflow {nm} = {v!r} must be a finite number (m), or None where optional")
         self.x_out, self.z_out = float(x_out), float(z_out)
         self.x_far = float(x_far) if x_far is not None else 1.0e30
         self.x_back = float(x_back) if x_back is not None else -1.0e30

@@ -54,6 +54,12 @@ def _vec3(v, name):
     return a
 
 
+def _finite(v, name, unit="m"):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+        raise ValueError(f"{name} = {v!r} must be a finite number ({unit})")
+    return float(v)
+
+
 def _positive(v, name):
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) or v <= 0:
         raise ValueError(f"{name} = {v!r} is out of range: allowed (0, inf) m")
@@ -265,7 +271,9 @@ def trapezoid_section(bed_width, depth, side_slope, y0=0.0, z0=0.0):
     rising 1 vertical in ``side_slope`` horizontal (m)."""
     _positive(bed_width, "bed_width")
     _positive(depth, "depth")
-    if side_slope < 0:
+    _finite(y0, "y0")
+    _finite(z0, "z0")
+    if _finite(side_slope, "side_slope", "horizontal per vertical") < 0:
         raise ValueError(f"side_slope = {side_slope!r} is out of range: allowed [0, inf) (horizontal per vertical)")
     run = max(side_slope * depth, 1e-6)
     return [(y0, z0 + depth), (y0 + run, z0), (y0 + run + bed_width, z0), (y0 + 2 * run + bed_width, z0 + depth)]
@@ -273,7 +281,9 @@ def trapezoid_section(bed_width, depth, side_slope, y0=0.0, z0=0.0):
 
 def channel_gravity(slope, g=9.81):
     """Gravity (m/s^2) in the frame of a bed falling by ``slope`` (rise over run) along +x."""
-    th = math.atan(slope)
+    th = math.atan(_finite(slope, "slope", "rise over run"))
+    if _finite(g, "g", "m/s^2") < 0:
+        raise ValueError(f"g = {g!r} is out of range: allowed [0, inf) m/s^2")
     return (g * math.sin(th), 0.0, -g * math.cos(th))
 
 
@@ -389,8 +399,10 @@ class HalfSpaceBelow(Shape):
     """z < level (m), within optional bounds: a region 'below a level' for fluid filling."""
 
     def __init__(self, level, lo=(-np.inf, -np.inf, -np.inf), hi=(np.inf, np.inf, np.inf), name="below"):
-        self.level = float(level)
-        self.lo, self.hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+        self.level = _finite(level, "level")
+        self.lo, self.hi = np.asarray(lo, np.float64).reshape(-1), np.asarray(hi, np.float64).reshape(-1)
+        if self.lo.shape != (3,) or self.hi.shape != (3,) or np.any(np.isnan(self.lo)) or np.any(np.isnan(self.hi)) or np.any(self.hi <= self.lo):
+            raise ValueError(f"HalfSpaceBelow {name!r}: lo = {lo!r}, hi = {hi!r}: give three bounds each (m, +-inf for none) with hi > lo")
         self.name = name
 
     def bounds(self):

@@ -211,6 +211,8 @@ class Recorder:
         checkpoint_interval = None if checkpoint_interval is None else float(checkpoint_interval)
         if name is not None and (not isinstance(name, str) or not name or os.sep in name):
             raise ConfigError(f"name = {name!r}: a file stem without a folder")
+        if not isinstance(out, (str, os.PathLike)) or not os.fspath(out):
+            raise ConfigError(f"out = {out!r}: give the output folder (a path)")
         self.out = os.fspath(out)
         self.name = name
         self.usd = bool(usd)

@@ -266,6 +266,10 @@ class Simulation(StateClock):
                 raise ConfigError(f"{key} = {flag!r} must be True or False")
         if not (math.isfinite(duration) and duration >= 1e-9):
             raise ConfigError(f"duration = {duration!r} is out of range: allowed [1e-09, inf) s")
+        if on_output is not None and not callable(on_output):
+            raise ConfigError(f"on_output = {on_output!r} must be a function of the Simulation, called after each sample, or None")
+        if outputs is not None and not all(callable(getattr(outputs, k, None)) for k in ("open", "on_output", "close")):
+            raise ConfigError(f"outputs = {outputs!r} must be a warpmps.Recorder (or None)")
         interval = self.case.run.output_interval
         t_start = self.time
         t_end = t_start + duration

@@ -278,16 +278,8 @@ class Solver:
 
     def _term_options(self):
         """{term name: its options dataclass} for every term of STEP that has options, from
-        SolverConfig.term_options (checked by the dataclass); unknown names are refused."""
-        from .config import ConfigError
-
-        known = {t.name: t for t in STEP if not isinstance(t, str) and t.options is not None}
-        given = self.config.term_options
-        unknown = sorted(set(given) - set(known))
-        if unknown:
-            raise ConfigError(f"term_options names {', '.join(map(repr, unknown))}: allowed the optional terms "
-                              f"{', '.join(map(repr, sorted(known))) or '(none)'}")
-        return {name: t.options(**given.get(name, {})) for name, t in known.items()}
+        SolverConfig.term_options (term_options_of)."""
+        return term_options_of(self.config.term_options)
 
     def array(self, name):
         """The array called name: a step buffer or a State array (particle_x, body_q, dt, ...)."""
@@ -559,3 +551,27 @@ class Solver:
         self.reorders += 1
         if self.neighbors.use:
             self.neighbors.stale.fill_(1)  # the slots moved: the list must be rebuilt
+
+
+def term_options_of(given: dict) -> dict:
+    """{term name: its options dataclass} for every term of STEP that has options, built from
+    SolverConfig.term_options (term name -> {option: value}); an unknown term or option is
+    refused with the allowed names, a bad value by the options dataclass."""
+    import dataclasses
+
+    from .config import ConfigError
+
+    known = {t.name: t for t in STEP if not isinstance(t, str) and t.options is not None}
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        raise ConfigError(f"term_options names {', '.join(map(repr, unknown))}: allowed the optional terms "
+                          f"{', '.join(map(repr, sorted(known))) or '(none)'}")
+    out = {}
+    for name, t in known.items():
+        options = given.get(name, {})
+        fields = [f.name for f in dataclasses.fields(t.options)]
+        extra = sorted(set(options) - set(fields))
+        if extra:
+            raise ConfigError(f"term_options['{name}'] names {', '.join(map(repr, extra))}: allowed {', '.join(map(repr, fields))}")
+        out[name] = t.options(**options)
+    return out

@@ -134,6 +134,8 @@ def _check(case, d0s, overrides):
 def _precheck(c):
     """What the metric needs of the run, checked before any work."""
     dur, g = c.run.duration, float(np.linalg.norm(c.solver.gravity))
+    if g <= 0.0:  # every metric (still water, the dam break's front, the slide) is set by gravity
+        raise ConfigError(f"gravity = {c.solver.gravity!r}: the {c.name} metric needs gravity; allowed a non-zero vector (m/s^2)")
     if c.name == "hydrostatic" and dur < c.scene.settle_time + c.run.output_interval - 1e-12:
         raise ConfigError(f"hydrostatic: duration = {dur:g} s must be longer than settle_time = {c.scene.settle_time:g} s "
                           f"by at least one output interval ({c.run.output_interval:g} s): the probes are averaged after it")
@@ -354,7 +356,7 @@ def add_parser(sub, parents=()):
     e.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")
     e.add_argument("--out", default="out/study", help="output directory (default: ./out/study)")
     e.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the case's)")
-    e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a scene or solver parameter (repeatable)")
+    e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a scene or solver parameter (repeatable); KEY=none (or KEY=) gives an optional one its default")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     st = ss.add_parser("stability", parents=list(parents), help="stiff and extreme cases; write DIR/stability.csv and DIR/stability.md")
     st.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present, else cpu)")

@@ -731,8 +731,8 @@ class Sweep:
         for m in members:
             _validated_case(self.scene, m)
         self.members = members
-        if not (isinstance(duration, numbers.Real) and not isinstance(duration, (bool, np.bool_)) and math.isfinite(duration) and duration > 0):
-            raise ConfigError(f"duration = {duration!r} must be a number of model seconds > 0")
+        if not (isinstance(duration, numbers.Real) and not isinstance(duration, (bool, np.bool_)) and math.isfinite(duration) and duration >= 1e-9):
+            raise ConfigError(f"duration = {duration!r} must be a number of model seconds: allowed [1e-09, inf) s (what a run accepts)")
         self.duration = float(duration)
         if not (isinstance(hold_time, numbers.Real) and not isinstance(hold_time, (bool, np.bool_)) and math.isfinite(hold_time)
                 and hold_time >= 0):

@@ -132,6 +132,8 @@ def check_options(kinds, fields, kinds_label="kinds", fields_label="fields", col
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
             raise ConfigError(f"{color_label}_range = {color_range!r}: allowed finite lo < hi")
 
+    if not len(kinds):
+        raise ConfigError(f"{kinds_label} names no particle kind: give one or more of {', '.join(KIND_NAMES)} (the kinds shown as water points)")
     for k in kinds:
         if k not in KIND_NAMES:
             raise ConfigError(f"{kinds_label}: {k!r} is not a particle kind; allowed: {', '.join(KIND_NAMES)}")

@@ -103,6 +103,7 @@ With one frame the reader treats the file as static (it ignores ``Steps``), whic
 
 from __future__ import annotations
 
+import math
 import os
 
 import h5py
@@ -269,6 +270,15 @@ def _turned(frames, slope_angle):
     return out
 
 
+def _check_slope(slope_angle):
+    """A slope angle (rad) is a finite real number in [-pi/2, pi/2] (not a bool, not text)."""
+    import numbers
+
+    ok = isinstance(slope_angle, numbers.Real) and not isinstance(slope_angle, (bool, np.bool_))
+    if not ok or not (math.isfinite(slope_angle) and abs(slope_angle) <= 0.5 * math.pi):
+        raise ValueError(f"slope_angle = {slope_angle!r}: allowed a number in [-pi/2, pi/2] (rad), the channel's slope")
+
+
 def write_vtkhdf(frames, out_path, slope_angle=0.0):
     """Write ``frames`` (what :func:`warpmps.io.frames.read_frames` yields: (time, rows, body
     positions, body orientations) per frame) to ``out_path`` as a temporal VTKHDF
@@ -280,6 +290,7 @@ def write_vtkhdf(frames, out_path, slope_angle=0.0):
     kind code. slope_angle (rad): the frames are in a channel frame on that slope, and are written
     turned into the world's axes (see the module docstring)."""
     out_path = os.fspath(out_path)
+    _check_slope(slope_angle)
     frames = list(frames)
     if not frames:
         raise ValueError(f"no frame to write to {out_path}: the frames list is empty")
@@ -325,6 +336,8 @@ def export_vtkhdf(frames_path, out_path, slope_angle=None):
     ``frames_path`` is raised when it holds no frame. Returns ``out_path``."""
     from .frames import read_frames
 
+    if slope_angle is not None:
+        _check_slope(slope_angle)
     frames = list(read_frames(frames_path))
     if not frames:
         raise ValueError(f"{os.fspath(frames_path)} holds no frame: nothing to export to {os.fspath(out_path)}")

@@ -42,9 +42,9 @@ class Params:
 
     def __post_init__(self):
         check_range("column_width", self.column_width, 0.0, None, lo_open=True)
-        check_range("d0", self.d0, 0.0, self.column_width / 4.0, lo_open=True)
+        check_range("d0", self.d0, 0.0, self.column_width / 4.0, lo_open=True, set_by="at most column_width / 4")
         check_range("slab_layers", self.slab_layers, 1, 1000)
-        check_optional_range("width", self.width, 4 * self.d0, None)
+        check_optional_range("width", self.width, 4 * self.d0, None, set_by="at least 4 d0")
         check_range("tank_height_ratio", self.tank_height_ratio, 2.0, 10.0)
 
 

@@ -48,9 +48,9 @@ class Params(LogParams):
 
     def __post_init__(self):
         super().__post_init__()
-        check_range("margin", self.margin, 2 * self.d0 - 1e-9, None)
-        check_range("side_margin", self.side_margin, 2 * self.d0 - 1e-9, None)
-        check_range("depth", self.depth, self.trunk_diameter + 2 * self.d0 - 1e-9, None)
+        check_range("margin", self.margin, 2 * self.d0 - 1e-9, None, set_by="at least 2 d0")
+        check_range("side_margin", self.side_margin, 2 * self.d0 - 1e-9, None, set_by="at least 2 d0")
+        check_range("depth", self.depth, self.trunk_diameter + 2 * self.d0 - 1e-9, None, set_by="at least trunk_diameter + 2 d0")
         check_range("release_fraction", self.release_fraction, 0.0, 1.0)
 
 

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import box_shape, quat_from_axis_angle
-from ..config import check_range
+from ..config import ConfigError, check_range
+from ..memory import check_lattice
 from ._common import ModuleScene, add_flat_wall, gravity_magnitude, tilted_gravity
 
 DESCRIPTION = "a box on a wall inclined at an angle; sliding acceleration vs g (sin - mu cos)"
@@ -56,12 +57,12 @@ class Params:
         check_range("angle", self.angle, 0.0, 80.0)
         object.__setattr__(self, "box", tuple(float(v) for v in self.box))
         if len(self.box) != 3:
-            raise ValueError(f"box = {self.box!r} must be three lengths (m)")
+            raise ConfigError(f"box = {self.box!r} must be three lengths (m): its sides along x, y and z")
         for v in self.box:
-            check_range("box", v, self.d0, None)
+            check_range("box", v, self.d0, None, set_by="each side at least d0")
         check_range("yaw", self.yaw, -180.0, 180.0)
-        check_range("length", self.length, 2 * max(self.box), None)
-        check_range("width", self.width, 1.5 * max(self.box), None)
+        check_range("length", self.length, 2 * max(self.box), None, set_by="twice the box's largest side")
+        check_range("width", self.width, 1.5 * max(self.box), None, set_by="1.5x the box's largest side")
         check_range("specific_gravity", self.specific_gravity, 0.0, None, lo_open=True)
 
 
@@ -88,9 +89,10 @@ def reference_speed(p: Params, solver) -> float:
 def build(b, p: Params, solver):
     g = gravity_magnitude(solver)
     if abs(solver.gravity[1]) > 1e-9 * g or abs(solver.gravity[0] - gravity_for(p.angle, g)[0]) > 1e-6 * g:
-        raise ValueError(f"friction_slide sets gravity from angle = {p.angle} degrees; the solver's gravity is {solver.gravity} "
+        raise ConfigError(f"friction_slide sets gravity from angle = {p.angle} degrees; the solver's gravity is {solver.gravity} "
                          f"(make the case with make_case('friction_slide', ...) so that gravity follows the angle)")
     d = p.d0
+    check_lattice([p.length / d, p.width / d], d, f"the wall {p.length:g} x {p.width:g} m")
     nx, ny = round(p.length / d), round(p.width / d)
     xs = (np.arange(nx) + 0.5) * d - 0.25 * p.length
     ys = (np.arange(ny) + 0.5) * d - 0.5 * p.width

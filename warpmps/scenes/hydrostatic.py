@@ -62,10 +62,10 @@ class Params:
     probe_radius: float | None = None
 
     def __post_init__(self):
-        small = min(self.length, self.width, self.depth)
-        check_range("d0", self.d0, 0.0, small / 4.0, lo_open=True)
-        for name in ("length", "width", "depth"):
+        for name in ("length", "width", "depth"):  # before d0, whose bound they make
             check_range(name, getattr(self, name), 0.0, None, lo_open=True)
+        small = min(self.length, self.width, self.depth)
+        check_range("d0", self.d0, 0.0, small / 4.0, lo_open=True, set_by="at most min(length, width, depth) / 4")
         object.__setattr__(self, "probe_depths", tuple(float(v) for v in self.probe_depths))
         for h in self.probe_depths:
             check_range("probe_depths", h, 0.0, self.depth, lo_open=True, hi_open=True)

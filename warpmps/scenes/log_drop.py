@@ -52,12 +52,12 @@ class Params(LogParams):
     def __post_init__(self):
         super().__post_init__()
         check_range("logs", self.logs, 1, 1000)
-        check_range("gap", self.gap, self.d0, None)
+        check_range("gap", self.gap, self.d0, None, set_by="at least d0")
         check_range("yaw_step", self.yaw_step, -90.0, 90.0)
         check_range("tilt", self.tilt, -45.0, 45.0)
         check_choice("medium", self.medium, ("air", "water"))
-        check_range("depth", self.depth, 2 * self.d0, None)
-        check_range("margin", self.margin, 2 * self.d0, None)
+        check_range("depth", self.depth, 2 * self.d0, None, set_by="at least 2 d0")
+        check_range("margin", self.margin, 2 * self.d0, None, set_by="at least 2 d0")
 
 
 SOLVER_DEFAULTS = {}

@@ -209,7 +209,10 @@ class Params(LogParams):
         check_range("deck_thickness", self.deck_thickness, 0.0, None, lo_open=True)
         check_range("deck_clearance", self.deck_clearance, self.depth, None, lo_open=True, set_by=f"above depth = {self.depth!r}")
         check_range("piers", self.piers, 0, 10)
-        check_range("pier_width", self.pier_width, 0.0, self.width, lo_open=True, set_by="below width")
+        if self.piers:
+            check_range("pier_width", self.pier_width, 0.0, self.width, lo_open=True, set_by="below width")
+        else:  # no pier: its width is unused (a flume narrower than the default pier)
+            check_range("pier_width", self.pier_width, 0.0, None, lo_open=True)
         if self.piers and not self.piers * self.pier_width < self.width:
             raise ConfigError(f"pier_width = {self.pier_width!r} m with piers = {self.piers!r}: the piers span {self.piers * self.pier_width:.4g} m "
                               f"of the {self.width!r} m channel and would close it; allowed pier_width < width / piers = {self.width / self.piers:.4g} m")
@@ -232,6 +235,9 @@ class Params(LogParams):
         check_range("capacity_factor", self.capacity_factor, 1.0, 10.0)
         check_choice("deck_force_average", self.deck_force_average, ("instant", "interval"))
         check_range("d0", self.d0, 0.0, self.depth * self.scale / 3.0, lo_open=True, set_by="at most depth * scale / 3")  # at least 3 particles over the scaled depth
+        for name in ("trunk_length", "trunk_diameter"):  # the log is built at scale: at least one particle of d0 each way
+            check_range(name, getattr(self, name), self.d0 / self.scale, None,
+                        set_by=f"at least d0 / scale = {self.d0!r} / {self.scale!r}: the log at scale must be at least d0")
         check_range("seed", self.seed, 0, None)  # numpy's generators take no negative seed
         g = Geometry(self)  # the checks on lattice-rounded lengths (deck above the water, deck before the weir), before any work
         if self.log_count > 0 and self.jitter_yaw > 0:

@@ -1,0 +1,209 @@
+"""Bad input found by fuzzing the configuration (2026-12-18): each is refused before any work with
+an error naming the parameter and what is allowed, where it used to be ignored, blamed on another
+parameter, end in a traceback from deep inside, or hang. None of these tests steps a simulation."""
+
+import math
+
+import numpy as np
+import pytest
+
+import warpmps
+from warpmps import make_case
+from warpmps.bodies import box_shape, log_shape, LogParams, quat_from_axis_angle
+from warpmps.cli import main as cli_main
+from warpmps.config import DT_MIN, ConfigError, SolverConfig
+from warpmps.diagnostics import ChannelLevel, FrontPosition, ProbePressure, SectionDischarge, WaterLevel
+from warpmps.emitters import Outflow
+from warpmps.geometry import HalfSpaceBelow, channel_gravity, trapezoid_section
+from warpmps.builder import SceneBuilder
+
+
+# ------------------------------------------------------------------------------ time step
+
+def test_dt_without_fixed_mode_is_refused_not_ignored():
+    """dt is the fixed step: given with the adaptive mode it used to be dropped without a word."""
+    with pytest.raises(ConfigError, match=r"dt = 0.0001 s is used only with dt_mode = 'fixed'.*dt_max"):
+        make_case("hydrostatic", dt=1e-4)
+    assert make_case("hydrostatic", dt_mode="fixed", dt=1e-4).solver.dt == 1e-4
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(dt_max=1e-45), ["dt_max", "allowed [1e-09, inf)"]),
+    (dict(dt_mode="fixed", dt=1e-45), ["dt", "allowed [1e-09"]),
+    (dict(courant_sound=1e-50), ["sound-speed step", "courant_sound"]),
+    (dict(sound_speed=1e30), ["sound-speed step", "sound_speed"]),
+    (dict(nu=1e30), ["viscous step", "nu"]),
+])
+def test_a_step_that_rounds_to_zero_in_float32_is_refused(kw, words):
+    """dt is float32 on the device: below ~1e-45 s it is 0 and the run never ends (it hung, with
+    no message); with sound_speed or nu of 1e30 the first step went NaN. DT_MIN = 1e-9 s."""
+    assert DT_MIN == 1e-9
+    with pytest.raises(ConfigError) as e:
+        make_case("hydrostatic", **kw)
+    for w in words:
+        assert w in str(e.value), (kw, str(e.value))
+
+
+# ------------------------------------------------------------------------------ term options
+
+def test_term_options_checked_when_the_config_is_made():
+    with pytest.raises(ConfigError, match=r"term_options\['shifting'\] names 'coef': allowed 'coefficient'"):
+        SolverConfig(term_options={"shifting": {"coef": 0.1}})
+    with pytest.raises(ConfigError, match=r"term_options names 'bogus': allowed the optional terms 'shifting'"):
+        make_case("hydrostatic", term_options={"bogus": {}})
+    with pytest.raises(ConfigError, match=r"coefficient'\] = 2.0 is out of range"):
+        SolverConfig(term_options={"shifting": {"coefficient": 2.0}})
+    assert SolverConfig(term_options={"shifting": {"coefficient": 0.01}}).term_options["shifting"]["coefficient"] == 0.01
+
+
+# ------------------------------------------------------------------------------ the right parameter blamed
+
+@pytest.mark.parametrize("case, kw, words", [
+    ("hydrostatic", dict(length=-1.0), ["length = -1.0", "allowed (0, inf)"]),  # was blamed on d0, "(0, -0.25]"
+    ("hydrostatic", dict(d0=0.1), ["d0 = 0.1", "min(length, width, depth) / 4"]),
+    ("floating_log", dict(d0=0.5), ["trunk_diameter", "at least d0"]),
+    ("floating_log", dict(trunk_diameter=1.2), ["depth", "trunk_diameter + 2 d0"]),
+    ("log_drop", dict(d0=0.3), ["at least 2 d0"]),
+    ("friction_slide", dict(d0=0.4), ["box", "each side at least d0"]),
+    ("dam_break", dict(d0=0.03), ["d0 = 0.03", "column_width / 4"]),
+    ("bridge_small", dict(trunk_diameter=0.1), ["trunk_diameter = 0.1", "d0 / scale"]),  # failed at build, 4 s in, on 0.04
+])
+def test_a_bound_set_by_another_parameter_says_which(case, kw, words):
+    with pytest.raises(ConfigError) as e:
+        make_case(case, **kw)
+    for w in words:
+        assert w in str(e.value), (case, kw, str(e.value))
+
+
+def test_friction_slide_box_of_two_sides_is_a_config_error():
+    with pytest.raises(ConfigError, match=r"box = \(0.6, 0.6\) must be three lengths"):
+        make_case("friction_slide", box=(0.6, 0.6))
+
+
+def test_bridge_without_piers_takes_a_channel_narrower_than_a_pier():
+    """A lab flume 0.25 m wide, no pier: the pier's width (0.3 m) no longer refuses it."""
+    case = make_case("bridge_small", width=0.25, piers=0, log_count=0)
+    assert case.scene.width == 0.25
+    with pytest.raises(ConfigError, match="pier_width = 0.3 is out of range.*below width"):
+        make_case("bridge_small", width=0.25, piers=1, log_count=0)
+
+
+def test_huge_lengths_hit_the_memory_check_not_numpy():
+    """trunk_length = 1e30 used to hang in log_shape, 1e30 wide walls to end in numpy's error (a
+    1e30 long one now stops at the sound-speed step: its reference speed makes c = 3e16 m/s)."""
+    with pytest.raises(ConfigError, match="sound-speed step"):
+        make_case("friction_slide", length=1e30)
+    with pytest.raises(ConfigError, match="too fine: a log 1e\\+30 m long"):
+        log_shape(LogParams(trunk_length=1e30))
+    with pytest.raises(ConfigError, match="too fine: 4 roots 1e\\+30 m long"):
+        log_shape(LogParams(root_length=1e30))
+    with pytest.raises(ConfigError, match="too fine: a box"):
+        box_shape((1e30, 1.0, 1.0), 0.1, 700.0)
+    case = make_case("friction_slide", width=1e30)
+    with pytest.raises(ConfigError, match="too fine: the wall 4 x 1e\\+30"):
+        warpmps.Simulation(case, device="cpu")
+
+
+# ------------------------------------------------------------------------------ study, export, CLI
+
+def test_study_without_gravity_is_refused_before_work():
+    from warpmps import study
+
+    with pytest.raises(ConfigError, match=r"gravity = \(0.0, 0.0, 0.0\).*needs gravity"):
+        study.error_vs_runtime("dam_break_small", [0.02], device="cpu", gravity=(0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--usd-color-range", "1,0"], ["--usd-color-range", "LO < HI"]),
+    (["--usd-color-range", "abc"], ["--usd-color-range", "LO,HI"]),
+    (["--usd-kinds", ","], ["--usd-kinds", "names no particle kind"]),
+    (["--out", "x.txt"], ["--out", ".usdc"]),
+])
+def test_export_usd_bad_options_are_one_line_before_reading(tmp_path, capsys, args, words):
+    """Checked before the run file is read: the run file here is not even a warpmps file."""
+    run = tmp_path / "r.h5"
+    run.write_bytes(b"not hdf5")
+    rc = cli_main(["export-usd", str(run), *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith("warpmps: error:") and err.count("\n") == 1, err
+    for w in words:
+        assert w in err, err
+
+
+def test_export_vtkhdf_refuses_a_bad_slope(tmp_path):
+    from warpmps.io.vtkhdf import export_vtkhdf, write_vtkhdf
+
+    for bad in (math.nan, True, "0.1", 2.0):
+        with pytest.raises(ValueError, match=r"slope_angle = .*allowed a number in \[-pi/2, pi/2\]"):
+            export_vtkhdf(tmp_path / "none.frames.h5", tmp_path / "x.vtkhdf", slope_angle=bad)
+        with pytest.raises(ValueError, match="slope_angle"):
+            write_vtkhdf([], tmp_path / "x.vtkhdf", slope_angle=bad)
+
+
+def test_sweep_duration_below_what_a_run_takes_is_refused(tmp_path):
+    from warpmps.ensemble import Sweep, plan
+
+    with pytest.raises(ConfigError, match=r"duration = 1e-12 .*allowed \[1e-09, inf\)"):
+        Sweep("bridge_small", plan("bridge_small", seeds=1), duration=1e-12, out_dir=str(tmp_path / "s"))
+
+
+# ------------------------------------------------------------------------------ scene-author helpers
+
+@pytest.mark.parametrize("make, words", [
+    (lambda: WaterLevel("l", [(0, 0, 0)], 0.0, 1.0), ["half_width = 0.0"]),  # was an all-NaN series
+    (lambda: WaterLevel("l", [(0, 0, 0)], -0.1, 1.0), ["half_width = -0.1"]),  # was a level of 0
+    (lambda: WaterLevel("l", [(0, math.nan, 0)], 0.1, 1.0), ["bed_points"]),
+    (lambda: ProbePressure([(0, 0, 0), (1, 0, 0)], [0.1]), ["depths", "2 points"]),
+    (lambda: ProbePressure([(0, 0, math.nan)], [0.1]), ["points"]),
+    (lambda: FrontPosition((0, 0, 0), (0, 0, 0), 0.1), ["direction", "not all 0"]),
+    (lambda: FrontPosition((0, 0, 0), (1, 0, 0), math.nan), ["band"]),
+    (lambda: ChannelLevel("l", 1.0, 0.2, 0.0, 1.0, 0.0), ["ChannelLevel d = 0.0"]),  # was a ZeroDivisionError
+    (lambda: ChannelLevel("l", 1.0, 0.2, 1.0, 0.5, 0.1), ["y1 = 0.5", "above y0"]),
+    (lambda: SectionDischarge(1.0, math.nan, 0.0, 1.0), ["length"]),
+    (lambda: Outflow(math.nan, 0.0), ["Outflow x_out"]),
+    (lambda: HalfSpaceBelow(math.nan), ["level"]),
+    (lambda: HalfSpaceBelow(1.0, lo=(0, 0, 0), hi=(1, -1, 1)), ["hi > lo"]),
+    (lambda: trapezoid_section(1.0, 0.5, math.nan), ["side_slope"]),
+    (lambda: channel_gravity(math.nan), ["slope"]),
+    (lambda: quat_from_axis_angle((0, 0, 0), 1.0), ["axis"]),  # was a NaN quaternion
+    (lambda: box_shape((1, 1, 1), 0.0, 700.0), ["d = 0.0"]),  # was a ZeroDivisionError
+])
+def test_scene_helpers_refuse_bad_values(make, words):
+    with pytest.raises(ValueError) as e:
+        make()
+    for w in words:
+        assert w in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(wall_layers=0), ["wall_layers = 0", "1..8"]),
+    (dict(wall_layers=2.5), ["wall_layers = 2.5"]),
+    (dict(wall_layers=100), ["wall_layers = 100"]),
+    (dict(dummy_layers=-1), ["dummy_layers = -1", "0..8"]),
+])
+def test_add_tank_checks_its_layers_as_add_solid_does(kw, words):
+    b = SceneBuilder(0.05)
+    with pytest.raises(ConfigError) as e:
+        b.add_tank((0, 0, 0), (0.5, 0.5, 0.5), **kw)
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_a_box_with_hi_below_lo_is_refused_not_empty():
+    b = SceneBuilder(0.05)
+    with pytest.raises(ConfigError, match="add_fluid_block: .*hi > lo"):
+        b.add_fluid_block((0, 0, 0.5), (0.5, 0.5, 0.0))
+    with pytest.raises(ConfigError, match="add_tank: .*hi > lo"):
+        b.add_tank((0, 0, 0), (0.5, np.nan, 0.5))
+    b.add_fluid_block((0, 0, 0), (0.2, 0.2, 0.2))  # the right way round: 4 x 4 x 4 particles
+
+
+def test_run_refuses_outputs_and_callbacks_of_the_wrong_kind():
+    sim = warpmps.Simulation("hydrostatic", device="cpu", length=0.2, width=0.2, d0=0.05)
+    with pytest.raises(ConfigError, match="on_output = 5 must be a function"):
+        sim.run(0.01, on_output=5)
+    with pytest.raises(ConfigError, match="outputs = 'x' must be a warpmps.Recorder"):
+        sim.run(0.01, outputs="x")
+    assert sim.steps == 0  # refused before any step
+    with pytest.raises(ConfigError, match="out = None: give the output folder"):
+        warpmps.Recorder(out=None)
