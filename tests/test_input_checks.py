@@ -207,3 +207,16 @@ def test_run_refuses_outputs_and_callbacks_of_the_wrong_kind():
     assert sim.steps == 0  # refused before any step
     with pytest.raises(ConfigError, match="out = None: give the output folder"):
         warpmps.Recorder(out=None)
+
+
+def test_scene_params_built_directly_check_their_types():
+    """make_case checked the types; a Params built by hand (a notebook, a scene file) now does too."""
+    from warpmps.scenes import bridge, dam_break, hydrostatic
+
+    with pytest.raises(ConfigError, match=r"slab_layers = 2.5"):
+        dam_break.Params(slab_layers=2.5)
+    with pytest.raises(ConfigError, match=r"settle_time = '1'"):
+        hydrostatic.Params(settle_time="1")
+    with pytest.raises(ConfigError, match=r"piers = 1.5"):
+        bridge.Params(piers=1.5)
+    assert dam_break.Params(slab_layers=np.int64(3)).slab_layers == 3 and type(dam_break.Params(slab_layers=np.int64(3)).slab_layers) is int

@@ -26,7 +26,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .config import check_range
+from .config import check_fields, check_range
 from .memory import check_lattice
 
 
@@ -172,6 +172,7 @@ class LogParams:
     specific_gravity: float = 0.7
 
     def __post_init__(self):
+        check_fields(self)  # types too when built directly, not through make_case
         check_range("d0", self.d0, 0.0, None, lo_open=True)
         check_range("trunk_length", self.trunk_length, self.d0, None, set_by="at least d0")
         check_range("trunk_diameter", self.trunk_diameter, self.d0, None, set_by="at least d0")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import check_optional_range, check_range
+from ..config import check_fields, check_optional_range, check_range
 from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "quasi-2D dam break (column a x 2a, tank 4a); surge front vs Martin & Moyce"
@@ -41,6 +41,7 @@ class Params:
     tank_height_ratio: float = 2.25
 
     def __post_init__(self):
+        check_fields(self)  # types too when built directly, not through make_case
         check_range("column_width", self.column_width, 0.0, None, lo_open=True)
         check_range("d0", self.d0, 0.0, self.column_width / 4.0, lo_open=True, set_by="at most column_width / 4")
         check_range("slab_layers", self.slab_layers, 1, 1000)

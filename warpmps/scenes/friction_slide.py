@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bodies import box_shape, quat_from_axis_angle
-from ..config import ConfigError, check_range
+from ..config import ConfigError, check_fields, check_range
 from ..memory import check_lattice
 from ._common import ModuleScene, add_flat_wall, gravity_magnitude, tilted_gravity
 
@@ -53,6 +53,7 @@ class Params:
     specific_gravity: float = 0.7
 
     def __post_init__(self):
+        check_fields(self)  # types too when built directly, not through make_case
         check_range("d0", self.d0, 0.0, None, lo_open=True)
         check_range("angle", self.angle, 0.0, 80.0)
         object.__setattr__(self, "box", tuple(float(v) for v in self.box))

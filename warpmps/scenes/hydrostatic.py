@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import ConfigError, check_choice, check_optional_range, check_range
+from ..config import ConfigError, check_choice, check_fields, check_optional_range, check_range
 from ._common import ModuleScene, free_fall_speed
 
 DESCRIPTION = "water at rest in a tank; probe pressure vs rho g h, free-surface height"
@@ -62,6 +62,7 @@ class Params:
     probe_radius: float | None = None
 
     def __post_init__(self):
+        check_fields(self)  # types too when built directly, not through make_case
         for name in ("length", "width", "depth"):  # before d0, whose bound they make
             check_range(name, getattr(self, name), 0.0, None, lo_open=True)
         small = min(self.length, self.width, self.depth)
