@@ -9,12 +9,13 @@ import pytest
 
 import warpmps
 from warpmps import make_case
-from warpmps.bodies import box_shape, log_shape, LogParams, quat_from_axis_angle
+from warpmps.bodies import LogParams, box_shape, cylinder_shape, line_shape, log_shape, quat_from_axis_angle
 from warpmps.cli import main as cli_main
 from warpmps.config import DT_MIN, ConfigError, SolverConfig
 from warpmps.diagnostics import ChannelLevel, FrontPosition, ProbePressure, SectionDischarge, WaterLevel
-from warpmps.emitters import Outflow
-from warpmps.geometry import HalfSpaceBelow, channel_gravity, trapezoid_section
+from warpmps.emitters import Inflow, Outflow
+from warpmps.geometry import Box, Channel, HalfSpaceBelow, Transformed, channel_gravity, trapezoid_section
+from warpmps.meshes import cylinder_mesh, sphere_mesh
 from warpmps.builder import SceneBuilder
 
 
@@ -167,6 +168,19 @@ def test_sweep_duration_below_what_a_run_takes_is_refused(tmp_path):
     (lambda: channel_gravity(math.nan), ["slope"]),
     (lambda: quat_from_axis_angle((0, 0, 0), 1.0), ["axis"]),  # was a NaN quaternion
     (lambda: box_shape((1, 1, 1), 0.0, 700.0), ["d = 0.0"]),  # was a ZeroDivisionError
+    (lambda: WaterLevel("", [(0, 0, 0)], 0.1, 1.0), ["WaterLevel name = ''"]),  # a series without a name
+    (lambda: ChannelLevel(None, 1.0, 0.2, 0.0, 1.0, 0.1), ["ChannelLevel name = None"]),
+    (lambda: Inflow(0.0, 0.4, 1.0), ["Inflow velocity = 1.0", "ux > 0"]),  # was "'float' object is not iterable"
+    (lambda: Inflow(0.0, 0.0, (1.0, 0.0, 0.0)), ["Inflow buffer_length = 0.0"]),
+    (lambda: Inflow(math.nan, 0.4, (1.0, 0.0, 0.0)), ["Inflow release_x = nan"]),
+    (lambda: Transformed(Box((0, 0, 0), (1, 1, 1)), rotation=(math.nan, 0, 0, 1)), ["rotation"]),
+    (lambda: Transformed(Box((0, 0, 0), (1, 1, 1)), scale="2"), ["scale = '2'"]),
+    (lambda: Channel(trapezoid_section(1.0, 0.5, 1.0), 2.0, overbank=math.nan), ["overbank = nan"]),
+    (lambda: sphere_mesh((0, 0, 0), 1.0, subdivisions=2.5), ["subdivisions = 2.5"]),
+    (lambda: cylinder_mesh((0, 0, 0), 1.0, 1.0, segments=math.nan), ["segments = nan"]),
+    (lambda: cylinder_shape(math.nan, 1.0, 0.1, 700.0), ["radius = nan"]),
+    (lambda: line_shape(2.5, 0.1, 700.0), ["count = 2.5"]),
+    (lambda: line_shape(3, 0.1, 700.0, direction=(0, 0, 0)), ["direction", "not all 0"]),
 ])
 def test_scene_helpers_refuse_bad_values(make, words):
     with pytest.raises(ValueError) as e:

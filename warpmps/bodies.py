@@ -117,6 +117,10 @@ def box_shape(size, d, density):
 
 def cylinder_shape(radius, length, d, density):
     """A cylinder along x (m): slices spaced d, each the square-lattice points within ``radius``."""
+    check_range("d", d, 0.0, None, lo_open=True)
+    check_range("radius", radius, 0.0, None, lo_open=True)
+    check_range("length", length, 0.0, None, lo_open=True)
+    check_lattice([length / d, 2 * radius / d, 2 * radius / d], d, f"a cylinder {length:g} m long and {2 * radius:g} m across")
     nx = max(1, int(round(length / d)))
     k = int(math.ceil(radius / d)) + 1
     c = (np.arange(-k, k + 1) + 0.5) * d
@@ -132,8 +136,14 @@ def cylinder_shape(radius, length, d, density):
 
 def line_shape(count, d, density, direction=(1.0, 0.0, 0.0)):
     """count particles on a line (collinear: a singular inertia tensor), spaced d, centred."""
-    e = np.asarray(direction, np.float64)
-    e = e / np.linalg.norm(e)
+    if isinstance(count, (bool, np.bool_)) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise ValueError(f"count = {count!r} must be an integer >= 1 (particles on the line)")
+    check_range("d", d, 0.0, None, lo_open=True)
+    e = np.asarray(direction, np.float64).reshape(-1)
+    norm = float(np.linalg.norm(e)) if e.shape == (3,) else 0.0
+    if not (math.isfinite(norm) and norm > 0.0):
+        raise ValueError(f"direction = {direction!r} must be three finite numbers, not all 0")
+    e = e / norm
     s = (np.arange(count) - 0.5 * (count - 1)) * d
     return BodyShape(s[:, None] * e[None, :], np.full(count, "rigid"), d, density)
 

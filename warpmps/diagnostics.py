@@ -44,13 +44,13 @@ class Diagnostic:
         raise NotImplementedError
 
 
-def _points(label, value, count=None):
+def _points(label, value, allow_empty=False):
     """value as a float array [K, 3] of finite coordinates (m); ConfigError naming label otherwise."""
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise ConfigError(f"{label} = {value!r}: give points as (x, y, z) coordinates (m)") from None
-    if a.size == 0 or a.size % 3 or not np.all(np.isfinite(a)):
+    if (a.size == 0 and not allow_empty) or a.size % 3 or not np.all(np.isfinite(a)):
         raise ConfigError(f"{label} = {value!r}: give one or more points of three finite coordinates (m)")
     return a.reshape(-1, 3)
 
@@ -65,6 +65,12 @@ def _vector(label, value, nonzero=False):
         need = "three finite numbers, not all 0" if nonzero else "three finite numbers"
         raise ConfigError(f"{label} = {value!r}: give {need}")
     return v
+
+
+def _series_name(label, name):
+    """A series name: a non-empty str without '/' (it names an HDF5 dataset of the run file)."""
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ConfigError(f"{label} name = {name!r}: give the series a name (text, without '/')")
 
 
 class ProbePressure(Diagnostic):
@@ -89,7 +95,7 @@ class ProbePressure(Diagnostic):
     def __init__(self, points, depths, radius=None):
         if radius is not None:
             check_range("radius", radius, 0.0, None, lo_open=True)
-        points = _points("ProbePressure points", points)
+        points = _points("ProbePressure points", points, allow_empty=True)  # none: a case's probes switched off
         try:
             depths = np.asarray(depths, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
@@ -150,6 +156,7 @@ class WaterLevel(Diagnostic):
     modules = (gauges,)
 
     def __init__(self, name, bed_points, half_width, top):
+        _series_name("WaterLevel", name)
         check_range("WaterLevel half_width", half_width, 0.0, None, lo_open=True)
         check_range("WaterLevel top", top, 0.0, None, lo_open=True)
         self.name = name
@@ -294,6 +301,7 @@ class ChannelLevel(Diagnostic):
     modules = (channel_gauges,)
 
     def __init__(self, name, x_center, length, y0, y1, d):
+        _series_name("ChannelLevel", name)
         check_range("ChannelLevel d", d, 0.0, None, lo_open=True)
         check_range("ChannelLevel length", length, 0.0, None, lo_open=True)
         check_range("ChannelLevel x_center", x_center)

@@ -26,13 +26,24 @@ EMITTER_WRITES = ("guard_key", "particle_count", "particle_x", "particle_v", "pa
 
 class Inflow:
     """Soluble moving wall (kernels/inflow.py): the scene's ``inflow`` particles move at
-    ``velocity`` (m/s, along +x); those crossing x = release_x (m) become water and are replaced
-    one ``buffer_length`` (m) upstream."""
+    ``velocity`` (m/s, a vector (ux, uy, uz) with ux > 0: they flow along +x); those crossing
+    x = release_x (m) become water and are replaced one ``buffer_length`` (m) upstream."""
 
     def __init__(self, release_x, buffer_length, velocity):
+        from .config import ConfigError, check_range
+
+        check_range("Inflow release_x", release_x)
+        check_range("Inflow buffer_length", buffer_length, 0.0, None, lo_open=True)
+        try:
+            u = tuple(float(v) for v in velocity)
+        except (TypeError, ValueError):
+            u = ()
+        if len(u) != 3 or not all(np.isfinite(u)) or not u[0] > 0.0:
+            raise ConfigError(f"Inflow velocity = {velocity!r}: give three finite numbers (ux, uy, uz) in m/s with ux > 0 "
+                              "(the buffer moves along +x, across x = release_x)")
         self.release_x = float(release_x)
         self.buffer_length = float(buffer_length)
-        self.velocity = tuple(float(v) for v in velocity)
+        self.velocity = u
 
     def stage(self, solver):
         m, s = solver.model, solver.state

@@ -235,8 +235,8 @@ class Channel(Shape):
                              f"fraction of d0); got {s[:, 0].tolist()}")
         self.section = s
         self.length = _positive(length, "length")
-        self.x0 = float(x0)
-        if overbank < 0:
+        self.x0 = _finite(x0, "x0")
+        if _finite(overbank, "overbank") < 0:
             raise ValueError(f"overbank = {overbank!r} is out of range: allowed [0, inf) m")
         self.overbank = float(overbank)
         self.depth_below = depth_below
@@ -353,11 +353,13 @@ class Transformed(Shape):
         from .bodies import quat_to_matrix
 
         self.shape = shape
+        if isinstance(scale, (str, bytes, bool)):
+            raise ValueError(f"scale = {scale!r} must be a number > 0 or three of them")
         s = np.broadcast_to(np.asarray(scale, np.float64), (3,)).copy()
         if np.any(s <= 0) or not np.all(np.isfinite(s)):
             raise ValueError(f"scale = {scale!r} must be > 0")
         q = np.asarray(rotation, np.float64)
-        if q.shape != (4,) or np.linalg.norm(q) == 0:
+        if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0:
             raise ValueError(f"rotation = {rotation!r} must be a non-zero quaternion (x, y, z, w)")
         self.scale, self.rot, self.t = s, quat_to_matrix(q / np.linalg.norm(q)), _vec3(translation, "translation")
         self.name = name or shape.name

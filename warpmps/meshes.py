@@ -344,6 +344,8 @@ def cylinder_mesh(center, radius, length, axis="z", segments=64, name="cylinder"
     ``center``: a regular ``segments``-gon prism (vertices on the circle, so its volume is
     ``0.5 segments r^2 sin(2 pi / segments) length``, slightly under pi r^2 length) with its side
     split into two triangles per segment and each cap a fan around the cap's centre."""
+    if isinstance(segments, bool) or not isinstance(segments, (int, np.integer)):
+        raise ValueError(f"mesh {name!r}: segments = {segments!r} must be an integer >= 3")
     n = int(segments)
     r = float(radius)
     L = float(length)
@@ -381,6 +383,8 @@ def sphere_mesh(center, radius, subdivisions=3, name="sphere") -> TriangleMesh:
     All vertices lie on the sphere, so the mesh is inscribed and its volume falls slightly short of
     4/3 pi r^3 (by 0.86 % at s = 3, the shortfall shrinking about 4x per subdivision)."""
     r = float(radius)
+    if isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer)):
+        raise ValueError(f"mesh {name!r}: subdivisions = {subdivisions!r} must be an integer >= 0")
     s = int(subdivisions)
     if not (r > 0 and np.isfinite(r)):
         raise ValueError(f"mesh {name!r}: sphere radius must be positive, got {radius}")
