@@ -21,6 +21,27 @@ from warpmps.builder import SceneBuilder
 
 # ------------------------------------------------------------------------------ time step
 
+def test_restart_of_a_run_file_that_stored_an_unused_dt(tmp_path):
+    """A run file written before dt without dt_mode = 'fixed' was refused stores that dt: the
+    restart leaves it out (it was never used), with a warning, instead of refusing the file."""
+    import h5py
+    import json
+
+    from warpmps.io.checkpoint import case_from_file
+
+    sim = warpmps.Simulation("hydrostatic", device="cpu", d0=0.05, length=0.2, width=0.2)
+    path = tmp_path / "old.h5"
+    sim.write(str(path), checkpoint=True)
+    with h5py.File(path, "r+") as f:  # as the older code wrote it
+        cfg = json.loads(f.attrs["config"])
+        assert cfg["solver"]["dt_mode"] == "adaptive"
+        cfg["solver"]["dt"] = 1e-4
+        f.attrs["config"] = json.dumps(cfg)
+    with h5py.File(path, "r") as f, pytest.warns(UserWarning, match="dt = 0.0001 s with dt_mode = 'adaptive': that dt was never used"):
+        case = case_from_file(f)
+    assert case.solver.dt is None and case.solver.dt_mode == "adaptive"
+
+
 def test_dt_without_fixed_mode_is_refused_not_ignored():
     """dt is the fixed step: given with the adaptive mode it used to be dropped without a word."""
     with pytest.raises(ConfigError, match=r"dt = 0.0001 s is used only with dt_mode = 'fixed'.*dt_max"):
@@ -34,6 +55,8 @@ def test_dt_without_fixed_mode_is_refused_not_ignored():
     (dict(courant_sound=1e-50), ["sound-speed step", "courant_sound"]),
     (dict(sound_speed=1e30), ["sound-speed step", "sound_speed"]),
     (dict(nu=1e30), ["viscous step", "nu"]),
+    (dict(courant=1e-20), ["flow-speed step", "raise courant"]),  # the CFL step at the largest speed the guard lets through
+    (dict(courant=1e-8, speed_limit=100.0), ["flow-speed step", "lower speed_limit"]),
 ])
 def test_a_step_that_rounds_to_zero_in_float32_is_refused(kw, words):
     """dt is float32 on the device: below ~1e-45 s it is 0 and the run never ends (it hung, with
@@ -68,12 +91,24 @@ def test_term_options_checked_when_the_config_is_made():
     ("friction_slide", dict(d0=0.4), ["box", "each side at least d0"]),
     ("dam_break", dict(d0=0.03), ["d0 = 0.03", "column_width / 4"]),
     ("bridge_small", dict(trunk_diameter=0.1), ["trunk_diameter = 0.1", "d0 / scale"]),  # failed at build, 4 s in, on 0.04
+    ("bridge", dict(d0=0.05, scale=2.0, trunk_diameter=0.02), ["trunk_diameter = 0.02", "allowed [0.025, inf)", "d0 / scale"]),
 ])
 def test_a_bound_set_by_another_parameter_says_which(case, kw, words):
     with pytest.raises(ConfigError) as e:
         make_case(case, **kw)
     for w in words:
         assert w in str(e.value), (case, kw, str(e.value))
+
+
+def test_bridge_log_sizes_at_scale():
+    """At scale 2 a trunk of 0.04 m is a 0.08 m log: accepted with d0 = 0.05 m (the unscaled check
+    refused it); a trunk whose scaled size rounds just below d0 (0.01 x 0.7 < 0.007) still builds."""
+    from warpmps.scenes.bridge import Params
+    from warpmps.scenes.bridge.build import _log
+
+    assert Params(d0=0.05, scale=2.0, trunk_diameter=0.04, log_count=0).trunk_diameter == 0.04
+    p = Params(d0=0.007, scale=0.7, trunk_diameter=0.01, trunk_length=0.5, root_length=0.0, log_count=0)
+    assert 0.01 * 0.7 < 0.007 and len(_log(p).points) > 0
 
 
 def test_friction_slide_box_of_two_sides_is_a_config_error():
@@ -94,14 +129,16 @@ def test_huge_lengths_hit_the_memory_check_not_numpy():
     1e30 long one now stops at the sound-speed step: its reference speed makes c = 3e16 m/s)."""
     with pytest.raises(ConfigError, match="sound-speed step"):
         make_case("friction_slide", length=1e30)
-    with pytest.raises(ConfigError, match="too fine: a log 1e\\+30 m long"):
-        log_shape(LogParams(trunk_length=1e30))
-    with pytest.raises(ConfigError, match="too fine: 4 roots 1e\\+30 m long"):
+    with pytest.raises(ConfigError, match=r"the log's trunk would not fit at d0 = 0.1 m: .*make trunk_length = 1e\+30 m and trunk_diameter = 0.4 m smaller$"):
+        log_shape(LogParams(trunk_length=1e30))  # no d0 suggestion: none below the trunk's diameter would fit
+    with pytest.raises(ConfigError, match=r"the log's roots would not fit at d0 = 0.1 m: .*make root_length = 1e\+30 m smaller$"):
         log_shape(LogParams(root_length=1e30))
-    with pytest.raises(ConfigError, match="too fine: a box"):
+    with pytest.raises(ConfigError, match="the box would not fit"):
         box_shape((1e30, 1.0, 1.0), 0.1, 700.0)
+    with pytest.raises(ConfigError, match=r"the log's trunk would not fit at d0 = 1e-05 m: .*smaller, or d0 larger \(about .* m would fit\)"):
+        log_shape(LogParams(d0=1e-5))  # here d0 is what is too small: the suggestion stays
     case = make_case("friction_slide", width=1e30)
-    with pytest.raises(ConfigError, match="too fine: the wall 4 x 1e\\+30"):
+    with pytest.raises(ConfigError, match="the wall would not fit at d0 = 0.1 m: .*width = 1e\\+30 m smaller"):
         warpmps.Simulation(case, device="cpu")
 
 

@@ -107,7 +107,8 @@ def box_shape(size, d, density):
         raise ValueError(f"size = {size!r} must be three lengths (m)")
     for v in size:
         check_range("size", v, 0.0, None, lo_open=True)
-    check_lattice([float(v) / d for v in size], d, f"a box {' x '.join(f'{float(v):g}' for v in size)} m")
+    check_lattice([float(v) / d for v in size], d, "the box", f"its sides {' x '.join(f'{float(v):g}' for v in size)} m",
+                  min(float(v) for v in size))
     n = [max(1, int(round(float(v) / d))) for v in size]
     axes = [(np.arange(k) - 0.5 * (k - 1)) * d for k in n]
     g = np.meshgrid(*axes, indexing="ij")
@@ -120,7 +121,8 @@ def cylinder_shape(radius, length, d, density):
     check_range("d", d, 0.0, None, lo_open=True)
     check_range("radius", radius, 0.0, None, lo_open=True)
     check_range("length", length, 0.0, None, lo_open=True)
-    check_lattice([length / d, 2 * radius / d, 2 * radius / d], d, f"a cylinder {length:g} m long and {2 * radius:g} m across")
+    check_lattice([length / d, 2 * radius / d, 2 * radius / d], d, "the cylinder", f"length = {length:g} m and radius = {radius:g} m",
+                  min(length, 2 * radius))
     nx = max(1, int(round(length / d)))
     k = int(math.ceil(radius / d)) + 1
     c = (np.arange(-k, k + 1) + 0.5) * d
@@ -184,13 +186,20 @@ class LogParams:
     def __post_init__(self):
         check_fields(self)  # types too when built directly, not through make_case
         check_range("d0", self.d0, 0.0, None, lo_open=True)
-        check_range("trunk_length", self.trunk_length, self.d0, None, set_by="at least d0")
-        check_range("trunk_diameter", self.trunk_diameter, self.d0, None, set_by="at least d0")
+        k = self._log_scale()
+        at = "at least d0" if k == 1.0 else f"at least d0 / scale = {self.d0!r} / {k!r}: the log at scale must be at least d0"
+        check_range("trunk_length", self.trunk_length, self.d0 / k, None, set_by=at)
+        check_range("trunk_diameter", self.trunk_diameter, self.d0 / k, None, set_by=at)
         check_range("root_length", self.root_length, 0.0, None)
         check_range("roots", self.roots, 0, 12)
         check_range("root_spread", self.root_spread, 0.0, 1.0)
         check_range("small_ratio", self.small_ratio, 0.0, 1.0, lo_open=True)
         check_range("specific_gravity", self.specific_gravity, 0.0, None, lo_open=True)
+
+
+    def _log_scale(self) -> float:
+        """The factor the log is built at (1: at the lengths given; a scaled scene: its scale)."""
+        return 1.0
 
 
 def log_params_of(params) -> LogParams:
@@ -209,9 +218,10 @@ def quat_mul(a, b):
 def log_shape(p: LogParams = LogParams(), rho0=1000.0):
     """The log of :class:`LogParams`: trunk from x = 0 to trunk_length, roots beyond (+x)."""
     d = p.d0
-    what = f"a log {p.trunk_length:g} m long and {p.trunk_diameter:g} m across"
-    check_lattice([p.trunk_length / d, p.trunk_diameter / d, p.trunk_diameter / d], d, what)  # before any array
-    check_lattice([3 * p.roots * p.root_length * math.sqrt(1.0 + p.root_spread**2) / d], d, f"{p.roots} roots {p.root_length:g} m long")
+    check_lattice([p.trunk_length / d, p.trunk_diameter / d, p.trunk_diameter / d], d, "the log's trunk",  # before any array
+                  f"trunk_length = {p.trunk_length:g} m and trunk_diameter = {p.trunk_diameter:g} m", min(p.trunk_length, p.trunk_diameter))
+    check_lattice([3 * p.roots * p.root_length * math.sqrt(1.0 + p.root_spread**2) / d], d, "the log's roots",
+                  f"root_length = {p.root_length:g} m", min(p.trunk_length, p.trunk_diameter))  # d0 is at most the trunk's sizes
     n = max(1, int(round(p.trunk_diameter / d)))
     c = (np.arange(n) - 0.5 * (n - 1)) * d
     yy, zz = np.meshgrid(c, c, indexing="ij")

@@ -394,7 +394,7 @@ class SolverConfig:
         check_choice("dt_mode", self.dt_mode, ("adaptive", "fixed"))
         if self.dt_mode == "fixed":
             if self.dt is None:
-                raise ConfigError("dt must be given (s, > 0) when dt_mode = 'fixed'")
+                raise ConfigError(f"dt must be given when dt_mode = 'fixed': allowed [{DT_MIN:g}, 0.5 d0 / c] s")
         elif self.dt is not None:
             raise ConfigError(f"dt = {self.dt!r} s is used only with dt_mode = 'fixed' (dt_mode is 'adaptive'): "
                               "give dt_mode = 'fixed' too, or leave dt out and cap the adaptive step with dt_max")
@@ -436,6 +436,12 @@ class SolverConfig:
                                   f"= {sound:.3g} s is below {DT_MIN:g} s: raise courant_sound (allowed (0, {SOUND_COURANT_BOUND:g}]) "
                                   "or lower the sound speed c (sound_speed; when not given, 10x the case's reference flow speed, "
                                   "which its sizes set)")
+            u_top = self.speed_limit if self.speed_limit is not None else sound_speed  # the guard stops a run above it
+            flow = self.courant * d0 / u_top
+            if flow < DT_MIN:
+                raise ConfigError(f"the flow-speed step courant d0 / u at the largest speed the guard lets through, {self.courant:g} x {d0:g} m / "
+                                  f"{u_top:g} m/s = {flow:.3g} s, is below {DT_MIN:g} s: raise courant (allowed (0, 1])"
+                                  + (" or lower speed_limit" if self.speed_limit is not None else " or lower the sound speed c"))
             if self.nu > 0.0:
                 viscous = self.courant_viscous * d0 * d0 / self.nu
                 if viscous < DT_MIN:

@@ -75,9 +75,12 @@ def lattice_dims(counts) -> int:
     return max(1, sum(1 for c in counts if not math.isfinite(float(c)) or float(c) >= 16))
 
 
-def check_lattice(counts, d0: float, what: str = "the scene"):
+def check_lattice(counts, d0: float, what: str = "the scene", sizes: str | None = None, smallest: float | None = None):
     """Refuse a lattice of ``counts`` points per axis that would not fit host memory, before it is
-    built. Counts are Python ints or floats (they may be astronomically large)."""
+    built. Counts are Python ints or floats (they may be astronomically large). ``sizes`` (text
+    such as ``"trunk_length = 1.8 m"``) names the lengths that make the lattice, for an object
+    whose own sizes may be what is too large; the d0 that would fit is then suggested only while
+    it is below ``smallest`` (m), the object's smallest length."""
     n = 1.0
     for c in counts:
         c = float(c)
@@ -85,6 +88,11 @@ def check_lattice(counts, d0: float, what: str = "the scene"):
     dims = lattice_dims(counts)
     need = n * HOST_BYTES_PER_LATTICE_POINT  # floats: a count of 1e300 points is refused, not an OverflowError
     avail = USABLE_FRACTION * host_available()
+    if need > avail and sizes is not None:
+        fit = largest_d0(d0, need, avail, dims)
+        hint = f", or d0 larger (about {fit:.3g} m would fit)" if smallest is not None and fit < smallest else ""
+        raise ConfigError(f"{what} would not fit at d0 = {d0:g} m: a lattice of {float(n):.3g} points, about {human_bytes(need)} of host "
+                          f"memory while it is built, and {human_bytes(avail)} can be used here; make {sizes} smaller{hint}")
     if need > avail:
         raise ConfigError(f"d0 = {d0:g} m is too fine: {what} would be a lattice of {float(n):.3g} points, about {human_bytes(need)} of "
                           f"host memory while it is built, and {human_bytes(avail)} can be used here; a d0 that fits is about "

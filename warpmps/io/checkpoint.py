@@ -73,6 +73,13 @@ def case_from_file(f, changed_scene=None) -> Case:
     for k, v in list(values.items()):
         if isinstance(v, list):
             values[k] = tuple(v)
+    if values.get("dt") is not None and values.get("dt_mode", "adaptive") != "fixed":
+        import warnings
+
+        # written before dt without dt_mode = 'fixed' was refused: that dt was never used (the step was adaptive)
+        warnings.warn(f"the run file stores dt = {values['dt']!r} s with dt_mode = {values.get('dt_mode', 'adaptive')!r}: that dt "
+                      "was never used (the step is adaptive) and is left out of the restart", UserWarning, stacklevel=2)
+        values["dt"] = None
     if stored is None and cfg["case"] not in scenes.CASES:
         from ..config import ConfigError
 

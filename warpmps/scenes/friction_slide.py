@@ -93,7 +93,7 @@ def build(b, p: Params, solver):
         raise ConfigError(f"friction_slide sets gravity from angle = {p.angle} degrees; the solver's gravity is {solver.gravity} "
                          f"(make the case with make_case('friction_slide', ...) so that gravity follows the angle)")
     d = p.d0
-    check_lattice([p.length / d, p.width / d], d, f"the wall {p.length:g} x {p.width:g} m")
+    check_lattice([p.length / d, p.width / d], d, "the wall", f"length = {p.length:g} m and width = {p.width:g} m", min(p.length, p.width))
     nx, ny = round(p.length / d), round(p.width / d)
     xs = (np.arange(nx) + 0.5) * d - 0.25 * p.length
     ys = (np.arange(ny) + 0.5) * d - 0.5 * p.width

@@ -188,6 +188,11 @@ class Params(LogParams):
     capacity_factor: float = 1.5
     deck_force_average: str = "instant"
 
+    def _log_scale(self) -> float:
+        """The log is built at scale (build._log): LogParams checks its sizes against d0 / scale."""
+        check_range("scale", self.scale, 0.0, 10.0, lo_open=True)
+        return float(self.scale)
+
     def __post_init__(self):
         super().__post_init__()
         check_range("scale", self.scale, 0.0, 10.0, lo_open=True)
@@ -235,9 +240,6 @@ class Params(LogParams):
         check_range("capacity_factor", self.capacity_factor, 1.0, 10.0)
         check_choice("deck_force_average", self.deck_force_average, ("instant", "interval"))
         check_range("d0", self.d0, 0.0, self.depth * self.scale / 3.0, lo_open=True, set_by="at most depth * scale / 3")  # at least 3 particles over the scaled depth
-        for name in ("trunk_length", "trunk_diameter"):  # the log is built at scale: at least one particle of d0 each way
-            check_range(name, getattr(self, name), self.d0 / self.scale, None,
-                        set_by=f"at least d0 / scale = {self.d0!r} / {self.scale!r}: the log at scale must be at least d0")
         check_range("seed", self.seed, 0, None)  # numpy's generators take no negative seed
         g = Geometry(self)  # the checks on lattice-rounded lengths (deck above the water, deck before the weir), before any work
         if self.log_count > 0 and self.jitter_yaw > 0:

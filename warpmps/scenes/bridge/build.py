@@ -30,7 +30,9 @@ def _parts(pts, g):
 
 def _log(p, rho0=1000.0):
     """The scene's log (bodies.LogShape) at the scene's scale and d0."""
-    lp = LogParams(d0=p.d0, trunk_length=p.trunk_length * p.scale, trunk_diameter=p.trunk_diameter * p.scale, root_length=p.root_length * p.scale,
+    # Params checked trunk sizes >= d0 / scale; max() takes back the round-off of the product (0.01 x 0.7 < 0.007)
+    lp = LogParams(d0=p.d0, trunk_length=max(p.d0, p.trunk_length * p.scale), trunk_diameter=max(p.d0, p.trunk_diameter * p.scale),
+                   root_length=p.root_length * p.scale,
                    roots=p.roots, root_spread=p.root_spread, small_ratio=p.small_ratio, specific_gravity=p.specific_gravity)
     return log_shape(lp, rho0)
 
