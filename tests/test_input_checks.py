@@ -60,10 +60,12 @@ def test_dt_without_fixed_mode_is_refused_not_ignored():
 ])
 def test_a_step_that_rounds_to_zero_in_float32_is_refused(kw, words):
     """dt is float32 on the device: below ~1e-45 s it is 0 and the run never ends (it hung, with
-    no message); with sound_speed or nu of 1e30 the first step went NaN. DT_MIN = 1e-9 s."""
+    no message); with sound_speed or nu of 1e30 the first step went NaN. DT_MIN = 1e-9 s. The
+    limits set by d0 are checked when the solver is built (after the scene's memory checks, so
+    that a d0 far too fine gets their message, with a d0 that fits), before any step."""
     assert DT_MIN == 1e-9
     with pytest.raises(ConfigError) as e:
-        make_case("hydrostatic", **kw)
+        warpmps.Simulation("hydrostatic", device="cpu", d0=0.05, length=0.2, width=0.2, **kw)
     for w in words:
         assert w in str(e.value), (kw, str(e.value))
 
@@ -125,10 +127,9 @@ def test_bridge_without_piers_takes_a_channel_narrower_than_a_pier():
 
 
 def test_huge_lengths_hit_the_memory_check_not_numpy():
-    """trunk_length = 1e30 used to hang in log_shape, 1e30 wide walls to end in numpy's error (a
-    1e30 long one now stops at the sound-speed step: its reference speed makes c = 3e16 m/s)."""
-    with pytest.raises(ConfigError, match="sound-speed step"):
-        make_case("friction_slide", length=1e30)
+    """trunk_length = 1e30 used to hang in log_shape, 1e30 long or wide walls to end in numpy's error."""
+    with pytest.raises(ConfigError, match="the wall would not fit at d0 = 0.1 m: .*make length = 1e\\+30 m and width = 1.6 m smaller$"):
+        warpmps.Simulation("friction_slide", device="cpu", length=1e30)
     with pytest.raises(ConfigError, match=r"the log's trunk would not fit at d0 = 0.1 m: .*make trunk_length = 1e\+30 m and trunk_diameter = 0.4 m smaller$"):
         log_shape(LogParams(trunk_length=1e30))  # no d0 suggestion: none below the trunk's diameter would fit
     with pytest.raises(ConfigError, match=r"the log's roots would not fit at d0 = 0.1 m: .*make root_length = 1e\+30 m smaller$"):

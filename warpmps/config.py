@@ -429,31 +429,37 @@ class SolverConfig:
         recorded for :func:`warpmps.parameters` whatever the mode)."""
         bound = SOUND_COURANT_BOUND * d0 / sound_speed
         _record("dt", ("range", DT_MIN, bound, False, False))
-        if self.dt_mode == "adaptive":
-            sound = self.courant_sound * d0 / sound_speed
-            if sound < DT_MIN:
-                raise ConfigError(f"the sound-speed step courant_sound d0 / c = {self.courant_sound:g} x {d0:g} m / {sound_speed:g} m/s "
-                                  f"= {sound:.3g} s is below {DT_MIN:g} s: raise courant_sound (allowed (0, {SOUND_COURANT_BOUND:g}]) "
-                                  "or lower the sound speed c (sound_speed; when not given, 10x the case's reference flow speed, "
-                                  "which its sizes set)")
-            u_top = self.speed_limit if self.speed_limit is not None else sound_speed  # the guard stops a run above it
-            flow = self.courant * d0 / u_top
-            if flow < DT_MIN:
-                raise ConfigError(f"the flow-speed step courant d0 / u at the largest speed the guard lets through, {self.courant:g} x {d0:g} m / "
-                                  f"{u_top:g} m/s = {flow:.3g} s, is below {DT_MIN:g} s: raise courant (allowed (0, 1])"
-                                  + (" or lower speed_limit" if self.speed_limit is not None else " or lower the sound speed c"))
-            if self.nu > 0.0:
-                viscous = self.courant_viscous * d0 * d0 / self.nu
-                if viscous < DT_MIN:
-                    raise ConfigError(f"the viscous step courant_viscous d0^2 / nu = {self.courant_viscous:g} x ({d0:g} m)^2 / "
-                                      f"{self.nu:g} m^2/s = {viscous:.3g} s is below {DT_MIN:g} s: lower nu or raise courant_viscous "
-                                      "(allowed (0, 0.25])")
         if self.dt_mode == "fixed":
             if self.dt > bound * (1.0 + 1e-9):
                 raise ConfigError(
                     f"dt = {self.dt:g} s is above the stability bound: allowed (0, {bound:.6g}] s "
                     f"({SOUND_COURANT_BOUND:g} d0 / c with d0 = {d0:g} m, c = {sound_speed:g} m/s)"
                 )
+
+    def check_step_floor(self, d0: float, sound_speed: float):
+        """Refuse an adaptive step whose limits fall below DT_MIN (float32 would round it to 0 and
+        the run would never end). Checked when the solver is built, after the scene: a d0 so fine
+        that its step is below 1 ns is refused first by the memory checks, which suggest a d0."""
+        if self.dt_mode != "adaptive":
+            return
+        sound = self.courant_sound * d0 / sound_speed
+        if sound < DT_MIN:
+            raise ConfigError(f"the sound-speed step courant_sound d0 / c = {self.courant_sound:g} x {d0:g} m / {sound_speed:g} m/s "
+                              f"= {sound:.3g} s is below {DT_MIN:g} s: raise courant_sound (allowed (0, {SOUND_COURANT_BOUND:g}]) "
+                              "or d0, or lower the sound speed c (sound_speed; when not given, 10x the case's reference flow speed, "
+                              "which its sizes set)")
+        u_top = self.speed_limit if self.speed_limit is not None else sound_speed  # the guard stops a run above it
+        flow = self.courant * d0 / u_top
+        if flow < DT_MIN:
+            raise ConfigError(f"the flow-speed step courant d0 / u at the largest speed the guard lets through, {self.courant:g} x {d0:g} m / "
+                              f"{u_top:g} m/s = {flow:.3g} s, is below {DT_MIN:g} s: raise courant (allowed (0, 1])"
+                              + (" or lower speed_limit" if self.speed_limit is not None else " or lower the sound speed c"))
+        if self.nu > 0.0:
+            viscous = self.courant_viscous * d0 * d0 / self.nu
+            if viscous < DT_MIN:
+                raise ConfigError(f"the viscous step courant_viscous d0^2 / nu = {self.courant_viscous:g} x ({d0:g} m)^2 / "
+                                  f"{self.nu:g} m^2/s = {viscous:.3g} s is below {DT_MIN:g} s: lower nu or raise courant_viscous "
+                                  "(allowed (0, 0.25])")
 
 
 def parse_value(name: str, text: str, annotation):

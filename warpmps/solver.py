@@ -183,6 +183,7 @@ class Solver:
         self.speed_limit = cfg.speed_limit if cfg.speed_limit is not None else model.sound_speed
         if cfg.dt_mode == "fixed":
             cfg.check_time_step(model.d0, model.sound_speed)
+        cfg.check_step_floor(model.d0, model.sound_speed)
         if cap >= 1 << 28:
             raise ValueError(f"capacity = {cap} particles: allowed below 2^28 (the guard key holds the slot in 28 bits)")
 
