@@ -171,14 +171,12 @@ class Batch(StateClock):
         r_max, skin = list_reach(first.model.params, cfg)
         layout = member_layout(first.model, self.count, r_max + skin)
         # a hash grid with about eight cells for every member cell, so that members rarely share one
-        if grid_dim is not None and (isinstance(grid_dim, (bool, np.bool_)) or not isinstance(grid_dim, (int, np.integer))):
-            raise ConfigError(f"grid_dim = {grid_dim!r} must be an integer in [8, 1024] (hash-grid cells per axis), or None")
         if grid_dim is None:
             cell = cell_size(first.model.params, cfg)
             size = np.array(first.model.domain_hi) - np.array(first.model.domain_lo)
             cells = float(np.prod(np.maximum(np.ceil(size / cell), 1.0))) * self.count
             grid_dim = int(min(512, max(cfg.grid_dim, math.ceil((8.0 * cells) ** (1.0 / 3.0)))))
-        bcfg = dataclasses.replace(cfg, grid_dim=int(grid_dim))
+        bcfg = dataclasses.replace(cfg, grid_dim=grid_dim)  # SolverConfig checks a given one (an int in [8, 1024])
 
         # one particle array: every member's active slots, in member order, its own ids, bodies shifted
         fields = [name for name, _ in record_fields(Particles)]

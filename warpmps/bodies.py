@@ -26,7 +26,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .config import check_fields, check_range
+from .config import check_fields, check_range, check_vector
 from .memory import check_lattice
 
 
@@ -71,11 +71,9 @@ def quat_to_matrix(q):
 
 def quat_from_axis_angle(axis, angle):
     """Unit quaternion (x, y, z, w) of a rotation by angle (rad) about axis."""
-    a = np.asarray(axis, np.float64).reshape(-1)
-    norm = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
-    if not (math.isfinite(norm) and norm > 0.0) or not math.isfinite(angle):
-        raise ValueError(f"quat_from_axis_angle: axis = {axis!r}, angle = {angle!r}: give a finite non-zero axis (3 numbers) and a finite angle (rad)")
-    a = a / norm
+    a = check_vector("axis", axis, unit="direction", nonzero=True)
+    check_range("angle", angle)
+    a = a / np.linalg.norm(a)
     s = math.sin(0.5 * angle)
     return np.array([a[0] * s, a[1] * s, a[2] * s, math.cos(0.5 * angle)])
 
@@ -141,11 +139,8 @@ def line_shape(count, d, density, direction=(1.0, 0.0, 0.0)):
     if isinstance(count, (bool, np.bool_)) or not isinstance(count, (int, np.integer)) or count < 1:
         raise ValueError(f"count = {count!r} must be an integer >= 1 (particles on the line)")
     check_range("d", d, 0.0, None, lo_open=True)
-    e = np.asarray(direction, np.float64).reshape(-1)
-    norm = float(np.linalg.norm(e)) if e.shape == (3,) else 0.0
-    if not (math.isfinite(norm) and norm > 0.0):
-        raise ValueError(f"direction = {direction!r} must be three finite numbers, not all 0")
-    e = e / norm
+    e = check_vector("direction", direction, unit="direction", nonzero=True)
+    e = e / np.linalg.norm(e)
     s = (np.arange(count) - 0.5 * (count - 1)) * d
     return BodyShape(s[:, None] * e[None, :], np.full(count, "rigid"), d, density)
 
@@ -195,7 +190,6 @@ class LogParams:
         check_range("root_spread", self.root_spread, 0.0, 1.0)
         check_range("small_ratio", self.small_ratio, 0.0, 1.0, lo_open=True)
         check_range("specific_gravity", self.specific_gravity, 0.0, None, lo_open=True)
-
 
     def _log_scale(self) -> float:
         """The factor the log is built at (1: at the lengths given; a scaled scene: its scale)."""

@@ -96,6 +96,19 @@ def check_optional_range(name, value, lo=None, hi=None, lo_open=False, hi_open=F
     check_range(name, value, lo, hi, lo_open, hi_open, set_by)
 
 
+def check_vector(name, value, unit="m", nonzero=False, note=None):
+    """value as a float64 array of three finite numbers (not all 0 with ``nonzero``); ConfigError
+    naming the parameter, its unit and ``note`` (what else it must be) otherwise."""
+    try:
+        a = np.asarray(value, np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        a = np.zeros(0)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or (nonzero and not np.any(a)):
+        raise ConfigError(f"{name} = {value!r} must be three finite numbers{', not all 0' if nonzero else ''} ({unit})"
+                          + (f"; {note}" if note else ""))
+    return a
+
+
 def check_choice(name, value, choices):
     _record(name, ("choice", tuple(choices)))
     if value not in choices:

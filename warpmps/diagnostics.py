@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .config import ConfigError, check_range
+from .config import ConfigError, check_range, check_vector
 from .kernels import channel_gauges, deck_force, gauges, probes
 from .model import KIND_NAMES
 from .solver import Stage
@@ -53,18 +53,6 @@ def _points(label, value, allow_empty=False):
     if (a.size == 0 and not allow_empty) or a.size % 3 or not np.all(np.isfinite(a)):
         raise ConfigError(f"{label} = {value!r}: give one or more points of three finite coordinates (m)")
     return a.reshape(-1, 3)
-
-
-def _vector(label, value, nonzero=False):
-    """value as three finite numbers (a tuple of floats); ConfigError naming label otherwise."""
-    try:
-        v = tuple(float(c) for c in value)
-    except (TypeError, ValueError):
-        v = ()
-    if len(v) != 3 or not all(math.isfinite(c) for c in v) or (nonzero and not any(v)):
-        need = "three finite numbers, not all 0" if nonzero else "three finite numbers"
-        raise ConfigError(f"{label} = {value!r}: give {need}")
-    return v
 
 
 def _series_name(label, name):
@@ -189,8 +177,8 @@ class FrontPosition(Diagnostic):
     units = "m"
 
     def __init__(self, origin, direction, band):
-        self.origin = _vector("FrontPosition origin", origin)
-        self.direction = _vector("FrontPosition direction", direction, nonzero=True)
+        self.origin = tuple(check_vector("FrontPosition origin", origin).tolist())
+        self.direction = tuple(check_vector("FrontPosition direction", direction, unit="direction", nonzero=True).tolist())
         check_range("FrontPosition band", band, 0.0, None, lo_open=True)
         self.band = float(band)
         self.attrs = {"origin": np.asarray(self.origin), "direction": np.asarray(self.direction), "band": self.band}

@@ -30,20 +30,17 @@ class Inflow:
     x = release_x (m) become water and are replaced one ``buffer_length`` (m) upstream."""
 
     def __init__(self, release_x, buffer_length, velocity):
-        from .config import ConfigError, check_range
+        from .config import ConfigError, check_range, check_vector
 
         check_range("Inflow release_x", release_x)
         check_range("Inflow buffer_length", buffer_length, 0.0, None, lo_open=True)
-        try:
-            u = tuple(float(v) for v in velocity)
-        except (TypeError, ValueError):
-            u = ()
-        if len(u) != 3 or not all(np.isfinite(u)) or not u[0] > 0.0:
-            raise ConfigError(f"Inflow velocity = {velocity!r}: give three finite numbers (ux, uy, uz) in m/s with ux > 0 "
-                              "(the buffer moves along +x, across x = release_x)")
+        note = "(ux, uy, uz) with ux > 0: the buffer moves along +x, across x = release_x"
+        u = check_vector("Inflow velocity", velocity, unit="m/s", note=note)
+        if not u[0] > 0.0:
+            raise ConfigError(f"Inflow velocity = {velocity!r}: {note}")
         self.release_x = float(release_x)
         self.buffer_length = float(buffer_length)
-        self.velocity = u
+        self.velocity = tuple(u.tolist())
 
     def stage(self, solver):
         m, s = solver.model, solver.state
@@ -61,12 +58,12 @@ class Outflow:
     y_lo <= y <= y_hi or below z_floor (m)."""
 
     def __init__(self, x_out, z_out, x_far=None, x_back=None, y_lo=None, y_hi=None, z_floor=None):
-        from .config import ConfigError
+        from .config import check_range
 
         for nm, v in (("x_out", x_out), ("z_out", z_out), ("x_far", x_far), ("x_back", x_back), ("y_lo", y_lo), ("y_hi", y_hi),
                       ("z_floor", z_floor)):
-            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v)):
-                raise ConfigError(f"Outflow {nm} = {v!r} must be a finite number (m), or None where optional")
+            if v is not None or nm in ("x_out", "z_out"):  # the others are optional
+                check_range(f"Outflow {nm}", v)
         self.x_out, self.z_out = float(x_out), float(z_out)
         self.x_far = float(x_far) if x_far is not None else 1.0e30
         self.x_back = float(x_back) if x_back is not None else -1.0e30

@@ -30,6 +30,8 @@ import math
 
 import numpy as np
 
+from .config import check_range, check_vector
+
 
 def dilate(mask, times=1):
     """Chebyshev dilation of a boolean 3D array by ``times`` cells (26 neighbours a step): the
@@ -48,15 +50,11 @@ def dilate(mask, times=1):
 
 
 def _vec3(v, name):
-    a = np.asarray(v, np.float64).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} = {v!r} must be three finite numbers (m)")
-    return a
+    return check_vector(name, v)
 
 
-def _finite(v, name, unit="m"):
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
-        raise ValueError(f"{name} = {v!r} must be a finite number ({unit})")
+def _finite(v, name):
+    check_range(name, v)
     return float(v)
 
 
@@ -273,7 +271,7 @@ def trapezoid_section(bed_width, depth, side_slope, y0=0.0, z0=0.0):
     _positive(depth, "depth")
     _finite(y0, "y0")
     _finite(z0, "z0")
-    if _finite(side_slope, "side_slope", "horizontal per vertical") < 0:
+    if _finite(side_slope, "side_slope") < 0:
         raise ValueError(f"side_slope = {side_slope!r} is out of range: allowed [0, inf) (horizontal per vertical)")
     run = max(side_slope * depth, 1e-6)
     return [(y0, z0 + depth), (y0 + run, z0), (y0 + run + bed_width, z0), (y0 + 2 * run + bed_width, z0 + depth)]
@@ -281,8 +279,8 @@ def trapezoid_section(bed_width, depth, side_slope, y0=0.0, z0=0.0):
 
 def channel_gravity(slope, g=9.81):
     """Gravity (m/s^2) in the frame of a bed falling by ``slope`` (rise over run) along +x."""
-    th = math.atan(_finite(slope, "slope", "rise over run"))
-    if _finite(g, "g", "m/s^2") < 0:
+    th = math.atan(_finite(slope, "slope"))
+    if _finite(g, "g") < 0:
         raise ValueError(f"g = {g!r} is out of range: allowed [0, inf) m/s^2")
     return (g * math.sin(th), 0.0, -g * math.cos(th))
 
