@@ -272,3 +272,26 @@ def test_scene_params_built_directly_check_their_types():
     with pytest.raises(ConfigError, match=r"piers = 1.5"):
         bridge.Params(piers=1.5)
     assert dam_break.Params(slab_layers=np.int64(3)).slab_layers == 3 and type(dam_break.Params(slab_layers=np.int64(3)).slab_layers) is int
+
+
+@pytest.mark.parametrize("text", ["(0,0,-9.81", "0,0,-9.81)", "((0,0,-9.81))", "(0,0,-9.81]"])
+def test_a_vector_with_unbalanced_brackets_is_refused(text):
+    # used to parse as (0, 0, -9.81): every bracket was stripped, so a typing slip went unseen
+    with pytest.raises(ConfigError, match=r"gravity = .* is not a valid tuple \(numbers separated by commas"):
+        make_case("dam_break_small", gravity=text, strings=True)
+    for good in ("(0, 0, -9.81)", "[0, 0, -9.81]", "0,0,-9.81"):
+        assert make_case("dam_break_small", gravity=good, strings=True).solver.gravity == (0.0, 0.0, -9.81)
+
+
+def test_remove_fluid_near_refuses_a_distance_or_points_that_remove_nothing_by_accident():
+    b = SceneBuilder(0.05)
+    b.add_fluid_block((0, 0, 0), (0.2, 0.2, 0.2))
+    for d in (math.nan, 0.0, -0.1):  # nan removed nothing, 0 divided by zero
+        with pytest.raises(ConfigError, match="distance = "):
+            b.remove_fluid_near([(0.1, 0.1, 0.1)], d)
+    with pytest.raises(ConfigError, match="points must be finite"):
+        b.remove_fluid_near([(0.1, math.nan, 0.1)], 0.06)
+    with pytest.raises(ConfigError, match=r"points must be an \[M, 3\] array"):
+        b.remove_fluid_near([(0.1, 0.1)], 0.06)
+    # the 8 particles around the block's centre (0.1, 0.1, 0.1) lie 0.025 * sqrt(3) = 0.043 m from it
+    assert b.remove_fluid_near([(0.1, 0.1, 0.1)], 0.05) == 8

@@ -179,7 +179,9 @@ def empty_frames_file(path):
         (dict(size=(1200, -1)), ["size", "> 0"]),
         (dict(size=(1200,)), ["size", "(width, height)"]),
         (dict(size=(12.5, 600)), ["size", "whole numbers"]),
-        (dict(dpi=0), ["dpi", "> 0"]),
+        (dict(dpi=0), ["dpi", "[10, 10000]"]),
+        (dict(dpi=1.0), ["dpi", "[10, 10000]"]),  # matplotlib's fonts fail below ~10 dpi
+        (dict(dpi=1e30), ["dpi", "[10, 10000]"]),  # its renderer runs out of cells
         (dict(out="picture.jpg"), ["out", ".png"]),
     ],
 )

@@ -369,8 +369,16 @@ class SceneBuilder:
     def remove_fluid_near(self, points, distance):
         """Delete water particles closer than ``distance`` (m) to any of ``points`` [M, 3] (m), e.g.
         the water a body placed in a block displaces. Returns the number removed."""
-        pts = np.asarray(points, np.float64).reshape(-1, 3)
+        from .config import check_range
+
+        check_range("distance", distance, 0.0, None, lo_open=True)
         cell = float(distance)
+        try:
+            pts = np.asarray(points, np.float64).reshape(-1, 3)
+        except (TypeError, ValueError):
+            raise ConfigError(f"points must be an [M, 3] array of positions (m), got {np.shape(points)}") from None
+        if not np.all(np.isfinite(pts)):
+            raise ConfigError("points must be finite positions (m): found NaN or inf")
         keys = {}
         for k, key in enumerate(map(tuple, np.floor(pts / cell).astype(np.int64))):
             keys.setdefault(key, []).append(k)

@@ -475,6 +475,20 @@ class SolverConfig:
                                   "(allowed (0, 0.25])")
 
 
+def _parse_numbers(text: str) -> tuple:
+    """``"(0, 0, -9.81)"``, ``"[0, 0, -9.81]"`` or ``"0,0,-9.81"`` -> a tuple of floats; unbalanced or
+    nested brackets raise ValueError (``"(0,0,-9.81"`` is a typing slip, not a vector)."""
+    t = text.strip()
+    pairs = {"(": ")", "[": "]"}
+    if t[:1] in pairs:
+        if t[-1:] != pairs[t[0]]:
+            raise ValueError(text)
+        t = t[1:-1]
+    if any(c in t for c in "()[]"):
+        raise ValueError(text)
+    return tuple(float(v) for v in t.split(","))
+
+
 def parse_value(name: str, text: str, annotation):
     """Turn the text of ``--set name=text`` into a value of the field's type. For an optional field
     (default None) the text ``none``, ``null`` or nothing at all gives None: the case's default."""
@@ -501,9 +515,11 @@ def parse_value(name: str, text: str, annotation):
         if ann is str:
             return text
         if ann is tuple or typing.get_origin(ann) is tuple:
-            return tuple(float(v) for v in text.replace("(", "").replace(")", "").split(","))
+            return _parse_numbers(text)
     except ValueError:
-        raise ConfigError(f"{name} = {text!r} is not a valid {getattr(ann, '__name__', ann)}") from None
+        form = " (numbers separated by commas, e.g. 0,0,-9.81 or (0, 0, -9.81))" if (
+            ann is tuple or typing.get_origin(ann) is tuple) else ""
+        raise ConfigError(f"{name} = {text!r} is not a valid {getattr(ann, '__name__', ann)}{form}") from None
     raise ConfigError(f"{name}: cannot parse values of type {ann}")
 
 

@@ -79,12 +79,17 @@ def _check_color(color):
     return color
 
 
+DPI_RANGE = (10.0, 1.0e4)  # dots per inch matplotlib draws with (see _check_size)
+
+
 def _check_size(size, dpi):
     ok = isinstance(size, (tuple, list)) and len(size) == 2 and all(isinstance(v, Integral) and not isinstance(v, bool) for v in size)
     if not ok or min(size) <= 0:
         raise ValueError(f"size = {size!r}: allowed (width, height), two whole numbers of pixels > 0")
-    if isinstance(dpi, bool) or not isinstance(dpi, Real) or not (math.isfinite(dpi) and dpi > 0):
-        raise ValueError(f"dpi = {dpi!r}: allowed a number > 0 (dots per inch)")
+    # below about 10 dpi matplotlib's fonts fail (FreeType's "invalid ppem"); above 1e4 its renderer
+    # runs out of memory or cells (1e5: bad_alloc, 1e30: "Exceeded cell block limit")
+    if isinstance(dpi, bool) or not isinstance(dpi, Real) or not (math.isfinite(dpi) and DPI_RANGE[0] <= dpi <= DPI_RANGE[1]):
+        raise ValueError(f"dpi = {dpi!r}: allowed a number in [{DPI_RANGE[0]:g}, {DPI_RANGE[1]:g}] (dots per inch)")
     return (int(size[0]), int(size[1])), float(dpi)
 
 
