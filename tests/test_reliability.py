@@ -20,6 +20,7 @@ import pytest
 
 import warpmps
 from warpmps import cli
+from warpmps.io.frames import frames_run_id
 
 CASE = "dam_break_small"
 
@@ -131,7 +132,7 @@ def test_stale_files_of_an_earlier_run_are_replaced_not_mixed(tmp_path):
     assert e.returncode == cli.EXIT_INPUT and "no particle frames" in error_line(e)
 
 
-def test_export_usd_refuses_frames_of_another_run(tmp_path):
+def test_export_usd_refuses_frames_of_another_run(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
     for out, dur in ((a, "0.01"), (b, "0.0075")):
         r = run_cli("run", CASE, "--duration", dur, "--frames", "--no-usd", "--quiet", "--out", str(out))
@@ -144,6 +145,22 @@ def test_export_usd_refuses_frames_of_another_run(tmp_path):
     ok = run_cli("export-usd", str(b / f"{CASE}.h5"))  # its own frames: exported
     assert ok.returncode == 0, ok.stderr
     assert (b / f"{CASE}.usdc").exists()
+    # export-vtk and plot refuse the stale frames too (they used to write them as the run's); in
+    # process, as the same commands' other tests run them
+    for cmd, out in (("export-vtk", a / "x.vtkhdf"), ("plot", a / "x.png")):
+        assert cli.main([cmd, str(a / f"{CASE}.h5"), "--out", str(out)]) == cli.EXIT_INPUT
+        assert "another run" in capsys.readouterr().err and not out.exists()
+    # a frames file cut short (a copy that did not finish) is refused at once: HDF5's SWMR reader
+    # used to retry its metadata reads with growing waits, so export-vtk hung
+    data = (b / f"{CASE}.frames.h5").read_bytes()
+    (a / f"{CASE}.frames.h5").write_bytes(data[: len(data) // 2])
+    with h5py.File(a / f"{CASE}.h5", "a") as f:
+        f.attrs["run_id"] = frames_run_id(b / f"{CASE}.frames.h5")  # so that only the cut is wrong
+    for cmd, out in (("export-vtk", a / "x.vtkhdf"), ("plot", a / "x.png"), ("export-usd", a / "x.usdc")):
+        t0 = time.perf_counter()
+        assert cli.main([cmd, str(a / f"{CASE}.h5"), "--out", str(out)]) == cli.EXIT_INPUT
+        assert time.perf_counter() - t0 < 30.0  # a refusal, not the retry loop (minutes): generous for a loaded CI machine
+        assert "is cut short" in capsys.readouterr().err and not out.exists()
 
 
 def test_restart_continues_beside_its_run_file(tmp_path):

@@ -140,6 +140,34 @@ def _frames_beside(run):
     return stem, frames_path
 
 
+def _check_frames_of_run(run, frames_path, run_id=False):
+    """Refuse a frames file left beside ``run`` by another run: its run id must be the run file's
+    (``run_id``: the run file's, read from it when not given; a run file without one, written
+    before run ids, takes any frames)."""
+    import h5py
+
+    from .io.frames import frames_run_id
+
+    if run_id is False:
+        try:
+            with h5py.File(run, "r") as f:
+                run_id = f.attrs.get("run_id")
+        except OSError as e:
+            raise _UserError(f"cannot read the run file {run}: {e} (a damaged or partly written file?)") from None
+    if run_id is None:
+        return
+    run_id = run_id.decode() if isinstance(run_id, bytes) else str(run_id)
+    try:
+        frames_id = frames_run_id(frames_path)
+    except (OSError, KeyError, ValueError) as e:
+        raise _UserError(f"cannot read the frames file {frames_path}: {e} (a damaged or partly written file?)") from None
+    if frames_id is None:
+        raise _UserError(f"{frames_path} has no run id: it was not written with {run}; run again with --frames")
+    if frames_id != run_id:
+        raise _UserError(f"{frames_path} holds the frames of another run (run id {frames_id}, the run file's is {run_id}): "
+                         "it is left from an earlier run; run again with --frames")
+
+
 def _from_frames(args, write):
     """A command that turns the frames beside the run file ``args.run`` into a file:
     ``write(stem, frames_path)`` returns the path written. Every failure ends in one
@@ -148,6 +176,7 @@ def _from_frames(args, write):
         if not os.path.exists(args.run):
             raise _UserError(f"run file {args.run!r} does not exist")
         stem, frames_path = _frames_beside(args.run)
+        _check_frames_of_run(args.run, frames_path)
         try:
             out = write(stem, frames_path)
         except (ValueError, RuntimeError) as e:  # bad input; a missing writer (Pillow, ffmpeg)
@@ -185,7 +214,7 @@ def plot_command(args):
 def _export_usd(args):
     import h5py
 
-    from .io.frames import frames_run_id, read_frames
+    from .io.frames import read_frames
     from .io.usd import UsdWriter, frame_number
     from .model import KIND_NAMES
 
@@ -228,13 +257,8 @@ def _export_usd(args):
             slope = float(f.attrs.get("slope_angle", 0.0))
     except (OSError, KeyError, ValueError) as e:
         raise _UserError(f"cannot read the run file {args.run}: {e} (a damaged or partly written file?)") from None
+    _check_frames_of_run(args.run, frames_path, run_id)
     try:
-        frames_id = frames_run_id(frames_path)
-        if run_id is not None and frames_id is not None and str(frames_id) != str(run_id):
-            raise _UserError(f"{frames_path} holds the frames of another run (run id {frames_id}, the run file's is {run_id}): "
-                             "it is left from an earlier run; run again with --frames")
-        if run_id is not None and frames_id is None:
-            raise _UserError(f"{frames_path} has no run id: it was not written with {args.run}; run again with --frames")
         times = [t for t, *_ in read_frames(frames_path)]
     except _UserError:
         raise

@@ -21,6 +21,7 @@ it: the frames flushed before open with :func:`read_frames`.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 
@@ -242,9 +243,43 @@ class FrameWriter:
         self._close()
 
 
+class CutShortError(OSError, ValueError):
+    """A file shorter than its HDF5 superblock says: an OSError (HDF5 cannot read it) that is also a
+    ValueError (bad input, not a failed write: the CLI exits 2)."""
+
+
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def check_whole(path):
+    """Raise CutShortError naming ``path`` when the file is shorter than the end the HDF5 superblock
+    records (a copy or download cut short). HDF5 refuses such a file at once in a plain open,
+    but a SWMR open retries each metadata read that fails its checksum, with growing waits: a cut
+    frames file would hang its reader. Superblock versions 2 and 3 (what ``libver="latest"``
+    writes) are checked; other files are left to HDF5."""
+    with open(path, "rb") as fh:
+        head = fh.read(48)
+        size = os.fstat(fh.fileno()).st_size
+    if len(head) < 12 or head[:8] != HDF5_SIGNATURE or head[8] not in (2, 3):
+        return
+    o = head[9]  # size of addresses (bytes)
+    if o not in (2, 4, 8) or len(head) < 12 + 3 * o:
+        return
+    base = int.from_bytes(head[12:12 + o], "little")
+    end = int.from_bytes(head[12 + 2 * o:12 + 3 * o], "little")
+    if base + end > size:
+        raise CutShortError(errno.EIO, f"{path} is cut short: {size} bytes, where its HDF5 superblock records {base + end} "
+                                       "(a copy or transfer that did not finish?); it cannot be read")
+
+
+def _open_swmr(path):
+    check_whole(path)
+    return h5py.File(path, "r", libver="latest", swmr=True)
+
+
 def frames_run_id(path):
     """The run id stored in the frames file ``path`` (its root attribute ``run_id``), or None."""
-    with h5py.File(path, "r", libver="latest", swmr=True) as f:
+    with _open_swmr(path) as f:
         rid = f.attrs.get("run_id")
     if rid is None:
         return None
@@ -274,7 +309,7 @@ class FramesFile:
     datasets raises KeyError; one HDF5 cannot read, OSError."""
 
     def __init__(self, path):
-        self.f = h5py.File(path, "r", libver="latest", swmr=True)
+        self.f = _open_swmr(path)
         try:
             g = self.g = self.f["frames"]
             t = g["time"][...]
