@@ -48,3 +48,51 @@ def test_restart_without_checkpoint_is_refused(tmp_path):
     sim.write(path, checkpoint=False)
     with pytest.raises(ValueError, match="no checkpoint"):
         warpmps.Simulation.restart(path, device="cpu")
+
+
+def _damage(path, how):
+    with h5py.File(path, "a") as f:
+        g = f["checkpoint"]
+        if how == "short particle_x":  # used to restore 5 rows and keep the freshly built rest
+            x = g["particle_x"][:5]
+            del g["particle_x"]
+            g["particle_x"] = x
+        elif how == "no particle_x":  # used to end in a KeyError
+            del g["particle_x"]
+        elif how == "no output_index":
+            del g.attrs["output_index"]
+        elif how == "no series":
+            del f["series"]
+        elif how == "no bodies":  # used to restart with the log's series sampled before lost
+            del f["bodies"]
+        elif how == "nan time":  # used to be reported as a failed write after the build
+            g["time"][0] = np.nan
+        elif how == "wide body_q":
+            q = g["body_q"][...]
+            del g["body_q"]
+            g["body_q"] = np.concatenate([q, q], axis=0)
+
+
+@pytest.mark.parametrize("how, words", [
+    ("short particle_x", ["checkpoint/particle_x has the shape (5, 3)", "(", "damaged"]),
+    ("no particle_x", ["lacks particle_x", "damaged"]),
+    ("no output_index", ["lacks attribute output_index"]),
+    ("no series", ["lacks /series/time"]),
+    ("no bodies", ["lacks /bodies/position"]),
+    ("nan time", ["clock is not finite", "time = [nan]"]),
+    ("wide body_q", ["checkpoint/body_q has the shape (2, 7)", "(1, 7)"]),
+])
+def test_restart_of_a_damaged_checkpoint_is_refused_before_any_restore(tmp_path, how, words):
+    """A checkpoint with a dataset missing or of the wrong shape, or a NaN clock: refused with the
+    file, the dataset and 'damaged', not restored in part (floating_log at d0 = 0.05: a body, a
+    9,117 particles, no step)."""
+    sim = warpmps.Simulation("floating_log", device="cpu", d0=0.05, margin=0.1, side_margin=0.1, depth=0.4, trunk_length=0.4,
+                             trunk_diameter=0.15)
+    path = tmp_path / "run.h5"
+    sim.write(path)
+    warpmps.Simulation.restart(path, device="cpu")  # the intact file restarts
+    _damage(path, how)
+    with pytest.raises(ValueError) as e:
+        warpmps.Simulation.restart(path, device="cpu")
+    for w in [str(path)] + words:
+        assert w in str(e.value), str(e.value)

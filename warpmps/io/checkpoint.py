@@ -88,13 +88,65 @@ def case_from_file(f, changed_scene=None) -> Case:
     return scenes.make_case(stored if stored is not None else cfg["case"], values)
 
 
-def read_checkpoint(sim, f):
-    """Restore the checkpoint of the open run file f into sim (built from the same case)."""
+OPTIONAL = ("particle_member", "escaped_mass")
+"""Datasets a checkpoint written by an earlier version may lack (read_checkpoint fills them in)."""
+ATTRS = ("steps_since_reorder", "reorders", "wall_time_s", "output_index")
+
+
+def _shape_of(arr: wp.array) -> tuple:
+    """The shape of ``arr.numpy()`` without copying it: vec3 and quaternion elements add an axis."""
+    return tuple(arr.shape) + tuple(getattr(arr.dtype, "_shape_", ()))
+
+
+def check_checkpoint(sim, f):
+    """Raise ValueError naming the run file and what is wrong unless the checkpoint of the open
+    run file ``f`` holds every dataset and attribute :func:`read_checkpoint` restores, each of the
+    shape that ``sim`` (built from the file's case) gives it, and a finite clock: a damaged or
+    hand-edited file is refused before any of it is restored, not restored in part."""
     g = f["checkpoint"]
-    m, s, solver = sim.model, sim.state, sim.solver
-    if g["particle_kind"].shape[0] != m.capacity:
+    m, s = sim.model, sim.state
+
+    def damaged(what):
+        return ValueError(f"{f.filename}: {what}: the run file is damaged (restart from an intact copy, or run the case again)")
+
+    if "particle_kind" in g and g["particle_kind"].shape[0] != m.capacity:
         raise ValueError(f"the checkpoint holds {g['particle_kind'].shape[0]} particle slots, the case builds {m.capacity}: "
                          "restart with the configuration stored in the file")
+    arrays = [(name, getattr(m, name)) for name in PARTICLE_MODEL] + [(name, getattr(s, name)) for name in PARTICLE_STATE + CLOCK + BODY_STATE]
+    missing = [name for name, _ in arrays if name not in g and name not in OPTIONAL]
+    missing += [name for name in ("speed_max",) if name not in g]
+    missing += [f"attribute {name}" for name in ATTRS if name not in g.attrs]
+    missing += [name for name in ("diagnostics",) if name not in g]
+    missing += [f"/{name}" for name in ("series/time",) if name not in f]
+    missing += [f"/series/{name}" for name in sim.series_meta if name != "time" and f"series/{name}" not in f]
+    if m.body_count:
+        missing += [f"/bodies/{key}" for key in sim.bodies if f"bodies/{key}" not in f]
+    if missing:
+        raise damaged(f"the checkpoint lacks {', '.join(missing)}")
+    for name, arr in arrays:
+        if name not in g:
+            continue
+        have, want = tuple(g[name].shape), _shape_of(arr)
+        if name == "counters":  # written when there were fewer counters: the others start at 0
+            ok = len(have) == 1 and have[0] <= want[0]
+        else:
+            ok = have == want
+        if not ok:
+            raise damaged(f"checkpoint/{name} has the shape {have}, the case's {name} {want}")
+    clock = {name: g[name][...] for name in ("time", "step", "dt", "particle_count")}
+    if not (np.all(np.isfinite(clock["time"])) and np.all(np.isfinite(clock["dt"]))):
+        raise damaged(f"its clock is not finite (time = {clock['time'].tolist()} s, dt = {clock['dt'].tolist()} s)")
+    if not (0 <= int(clock["particle_count"][0]) <= m.capacity and int(clock["step"][0]) >= 0):
+        raise damaged(f"particle_count = {int(clock['particle_count'][0])} (allowed 0..{m.capacity}) or step = "
+                      f"{int(clock['step'][0])} (allowed >= 0) is out of range")
+
+
+def read_checkpoint(sim, f):
+    """Restore the checkpoint of the open run file f into sim (built from the same case), after
+    :func:`check_checkpoint`."""
+    check_checkpoint(sim, f)
+    g = f["checkpoint"]
+    m, s, solver = sim.model, sim.state, sim.solver
     for name in PARTICLE_MODEL:
         if name == "particle_member" and name not in g:  # written before batches: one simulation, member 0
             getattr(m, name).zero_()
