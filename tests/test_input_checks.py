@@ -295,3 +295,57 @@ def test_remove_fluid_near_refuses_a_distance_or_points_that_remove_nothing_by_a
         b.remove_fluid_near([(0.1, 0.1)], 0.06)
     # the 8 particles around the block's centre (0.1, 0.1, 0.1) lie 0.025 * sqrt(3) = 0.043 m from it
     assert b.remove_fluid_near([(0.1, 0.1, 0.1)], 0.05) == 8
+
+
+def _scene(params_fields="", **attrs):
+    """A user scene: a frozen Params with d0 and ``params_fields``, plus class attributes."""
+    import dataclasses
+
+    ns = {}
+    exec("from dataclasses import dataclass\n@dataclass(frozen=True)\nclass P:\n    d0: float = 0.05\n" + params_fields, ns)  # noqa: S102
+    body = dict(name="mine", Params=ns["P"], build=lambda self, b, p, s: None, reference_speed=lambda self, p, s: 1.0)
+    body.update(attrs)
+    assert dataclasses.is_dataclass(ns["P"])
+    return type("Mine", (warpmps.Scene,), body)()
+
+
+@pytest.mark.parametrize("fields, attrs, words", [
+    # a Params field named like a solver / run setting took the key: --set beta=0.5 set the scene's beta only
+    ("    beta: float = 0.97\n", {}, ["Params field 'beta'", "SolverConfig setting"]),
+    ("    duration: float = 0.01\n", {}, ["Params field 'duration'", "RunConfig setting"]),
+    ("", dict(solver_defaults={"no_such": 1}), ["solver_defaults has 'no_such'", "SolverConfig", "beta"]),  # was a TypeError
+    ("", dict(run_defaults=[("duration", 1.0)]), ["run_defaults = [('duration', 1.0)] must be a dict"]),
+    ("", dict(name="../escaped"), ["name = '../escaped'", "without a folder"]),  # wrote CASE.h5 outside --out
+    ("", dict(name="."), ["name = '.'"]),
+    ("", dict(reference_speed=lambda self, p, s: None), ["reference_speed returned None", "m/s > 0"]),  # a TypeError
+    ("", dict(reference_speed=lambda self, p, s: "fast"), ["reference_speed returned 'fast'"]),
+    ("    depth: float = 0.2\n    def __post_init__(self):\n        if self.depth > 0.3:\n            raise ValueError('too deep')\n",
+     dict(), None),  # a user's own ValueError: a ConfigError naming the case (the CLI exits 2)
+])
+def test_user_scene_definitions_are_checked(fields, attrs, words):
+    if words is None:
+        with pytest.raises(ConfigError, match="case 'mine': too deep"):
+            make_case(_scene(fields, **attrs), depth=0.5)
+        assert make_case(_scene(fields, **attrs), depth=0.25).scene.depth == 0.25
+        return
+    with pytest.raises(ConfigError) as e:
+        make_case(_scene(fields, **attrs))
+    for w in words:
+        assert w in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("text, words", [
+    ("import warpmps\nclass S(warpmps.Scene)\n    name = 's'\n", ["SyntaxError at line 2"]),
+    ("import warpmps\nimport no_such_module_here\n", ["failed while loading at line 2", "ModuleNotFoundError", "no_such_module_here"]),
+    ("x = 1 / 0\n", ["failed while loading at line 1", "ZeroDivisionError"]),
+    (b"# \xff\xfe not UTF-8\n", ["is not UTF-8 text"]),
+])
+def test_a_scene_file_that_does_not_load_is_one_error_line(tmp_path, capsys, text, words):
+    path = tmp_path / "scene.py"
+    (path.write_bytes if isinstance(text, bytes) else path.write_text)(text)
+    assert cli_main(["run", str(path), "--device", "cpu", "--quiet", "--out", str(tmp_path / "out")]) == 2  # was a traceback, exit 1
+    err = capsys.readouterr().err
+    assert err.startswith("warpmps: error: scene file") and "Traceback" not in err, err
+    for w in words:
+        assert w in err, err
+    assert not (tmp_path / "out").exists()

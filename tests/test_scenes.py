@@ -352,6 +352,18 @@ def test_scene_file_kill_and_restart_without_the_file(tmp_path, capsys):
     assert "has changed since the run" in capsys.readouterr().err
     assert main(["run", "--restart", str(run_file), "--duration", "0.07", "--out", str(cut), "--device", "cpu", "--quiet", "--no-usd",
                  "--changed-scene", "stored"]) == 0
+    # another scene file given with --restart: refused (the run used to continue its stored scene
+    # without a word); the same scene from another path (a copy) continues it
+    capsys.readouterr()
+    other = EXAMPLES / "trapezoid_bridge.py"
+    assert main(["run", str(other), "--restart", str(run_file), "--duration", "0.08", "--out", str(cut), "--device", "cpu", "--quiet",
+                 "--no-usd", "--changed-scene", "stored"]) == 2
+    err = capsys.readouterr().err
+    assert "holds a run of scene 'column_on_cutwater'" in err and "trapezoid_bridge.py" in err, err
+    copy = tmp_path / "copy_of_my_column.py"
+    shutil.copy(src, copy)
+    assert main(["run", str(copy), "--restart", str(run_file), "--duration", "0.08", "--out", str(cut), "--device", "cpu", "--quiet",
+                 "--no-usd", "--changed-scene", "stored"]) == 0
 
 
 def test_examples_run_at_a_tiny_size(tmp_path):

@@ -470,6 +470,15 @@ def run_command(args):
                 raise ConfigError(f"--restart = {args.restart!r} cannot be read ({e}): a damaged run file?") from None
             if args.case is not None and args.case != case.name and not (args.case.endswith(".py") and case.definition is not None):
                 raise ConfigError(f"--restart {args.restart} holds a {case.name!r} run, not {args.case!r}")
+            if args.case is not None and args.case.endswith(".py") and case.definition is not None:
+                stored = getattr(case.definition, "source_path", None)
+                if stored is None or os.path.abspath(args.case) != os.path.abspath(stored):
+                    from .scene import load_scene_file
+
+                    given = load_scene_file(args.case).name  # the run continues its stored scene: the file must define it
+                    if given != case.name:
+                        raise ConfigError(f"--restart {args.restart} holds a run of scene {case.name!r} (from {stored}), "
+                                          f"not of {args.case}, which defines {given!r}")
             total = case.run.duration if args.duration is None else float(args.duration)
             if not (math.isfinite(total) and total > 0):
                 raise ConfigError(f"--duration = {args.duration!r} must be > 0 (s)")

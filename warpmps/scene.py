@@ -52,10 +52,13 @@ import dataclasses
 import hashlib
 import inspect
 import os
+import re
 import sys
 import types
 
 from .config import ConfigError
+
+_STEM = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
 class Scene:
@@ -113,6 +116,27 @@ class Scene:
             raise ConfigError(f"scene {label!r}: Params must be frozen (@dataclass(frozen=True))")
         if type(self).build is Scene.build:
             raise ConfigError(f"scene {label!r} must implement build(builder, params, solver)")
+        if not _STEM.fullmatch(self.name):  # it names the run's files: CASE.h5, CASE.usdc
+            raise ConfigError(f"scene {label!r}: name = {self.name!r} names the output files, so it must be a file name without a folder "
+                              "(letters, digits, _, - and ., not starting with .)")
+        from .config import RunConfig, SolverConfig, field_types
+
+        taken = {"SolverConfig": field_types(SolverConfig), "RunConfig": field_types(RunConfig)}
+        for f in dataclasses.fields(self.Params):
+            for cls, keys in taken.items():
+                if f.name in keys:  # a key reaches one group only: the setting would never be set
+                    raise ConfigError(f"scene {label!r}: its Params field {f.name!r} has the name of a {cls} setting; rename it "
+                                      "(scene parameters, solver and run settings share one set of keys)")
+        for attr, keys in (("param_defaults", field_types(self.Params)), ("solver_defaults", taken["SolverConfig"]),
+                           ("run_defaults", taken["RunConfig"])):
+            given = getattr(self, attr)
+            if not isinstance(given, dict):
+                raise ConfigError(f"scene {label!r}: {attr} = {given!r} must be a dict of settings by name")
+            unknown = sorted(k for k in given if k not in keys)
+            if unknown:
+                raise ConfigError(f"scene {label!r}: {attr} has {', '.join(map(repr, unknown))}, not a field of "
+                                  f"{'its Params' if attr == 'param_defaults' else attr.split('_')[0].capitalize() + 'Config'}; "
+                                  f"allowed: {', '.join(sorted(keys))}")
         return self
 
 
@@ -179,9 +203,22 @@ def scene_from_source(source: str, path: str = "<scene>", sha256: str | None = N
         sys.modules[mod_name] = mod  # dataclasses and pickling look the module up by name
         try:
             exec(compile(source, mod.__file__, "exec"), mod.__dict__)  # noqa: S102  (the user's own scene file)
-        except Exception:
+        except SyntaxError as e:
+            sys.modules.pop(mod_name, None)
+            raise ConfigError(f"scene file {path}: {type(e).__name__} at line {e.lineno}: {e.msg}") from e
+        except ConfigError:
             sys.modules.pop(mod_name, None)
             raise
+        except Exception as e:  # its imports or top-level code failed: say where, keep the traceback chained
+            sys.modules.pop(mod_name, None)
+            tb = e.__traceback__
+            line = None
+            while tb is not None:
+                if tb.tb_frame.f_code.co_filename == mod.__file__:
+                    line = tb.tb_lineno
+                tb = tb.tb_next
+            where = f" at line {line}" if line is not None else ""
+            raise ConfigError(f"scene file {path} failed while loading{where}: {type(e).__name__}: {e}") from e
     if isinstance(getattr(mod, "SCENE", None), (Scene, type)):
         scene = as_scene(mod.SCENE)
     else:
@@ -202,8 +239,13 @@ def load_scene_file(path) -> Scene:
         raise ConfigError(f"scene file {path!r}: a scene file is a Python file ending in .py")
     if not os.path.isfile(path):
         raise ConfigError(f"scene file {path!r} does not exist")
-    with open(path, encoding="utf-8") as f:
-        source = f.read()
+    try:
+        with open(path, encoding="utf-8") as f:
+            source = f.read()
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"scene file {path!r} is not UTF-8 text (byte {e.start}): save it as UTF-8") from None
+    except OSError as e:
+        raise ConfigError(f"scene file {path!r} cannot be read: {e.strerror or e}") from None
     return scene_from_source(source, path)
 
 

@@ -111,13 +111,20 @@ def make_case(scene, overrides: dict | None = None, strings: bool = False, **kwa
     try:
         params = sc.Params(**groups["scene"])
         check_range("d0", params.d0, 1e-12, None)  # below a picometre the lattice arithmetic overflows; no scene means it
-    except TypeError as e:  # a Params without a default for some field
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as e:  # a Params without a default for some field; a user's check raising ValueError
         raise ConfigError(f"case {name!r}: {e}") from None
     for key, val in sc.solver_defaults_for(params).items():  # solver settings that follow the scene (unless given)
         groups["solver"].setdefault(key, val)
     solver = SolverConfig(**groups["solver"])
     if solver.sound_speed is None:
-        speed = float(sc.reference_speed(params, solver))
+        given = sc.reference_speed(params, solver)
+        try:
+            speed = float(given)
+        except (TypeError, ValueError):
+            raise ConfigError(f"case {name!r}: reference_speed returned {given!r}: it must return a speed in m/s > 0 "
+                              "(or give sound_speed)") from None
         if not speed > 0:
             raise ConfigError(f"case {name!r}: reference_speed = {speed!r} m/s must be > 0 (or give sound_speed)")
         solver = dataclasses.replace(solver, sound_speed=10.0 * speed)
