@@ -427,6 +427,16 @@ def test_solid_force_series_and_shared_pass(device):
 
     with pytest.raises(ValueError, match="'deck'.*'plate'"):
         SolidForce("deck").sample(sim)
+    # ids that hold no particle, or only water, used to give a force of exactly 0 at every sample
+    n = sim.particle_count
+    with pytest.raises(ValueError, match=rf"ids \(100000, 100010\) hold no particle of this scene .*id_hi <= {n}\)"):
+        SolidForce((100000, 100010)).sample(sim)
+    with pytest.raises(ValueError, match=r"ids \(0, 10\) are water particles only"):
+        SolidForce((0, 10)).sample(sim)  # the scene's first particles are its water block
+    with pytest.raises(ValueError, match=r"allowed 0 <= id_lo < id_hi"):
+        SolidForce((lo, lo))
+    with pytest.raises(ValueError, match="name = 'a/b'"):
+        SolidForce("plate", name="a/b")  # '/' would nest HDF5 groups in the run file's series
 
 
 def test_blockage_names():

@@ -447,6 +447,7 @@ class _SolidForcePass:
         self._count = 0  # passes launched (instant) or intervals read (interval)
         self._seen = {}  # id(consumer) -> the pass it read last
         self._sum = None  # interval: sum of dt F [4] and of dt [1] since the last sample (device)
+        self._checked = False  # the ids were checked against the scene (resolve)
 
     def resolve(self, sim):
         if self.ids is None:
@@ -456,7 +457,29 @@ class _SolidForcePass:
                                  f"{', '.join(map(repr, solids)) or 'none'}")
             lo, hi = solids[self.solid]
             self.ids = (int(lo), int(hi))
+        if not self._checked:
+            self._check_ids(sim)
         return self.ids
+
+    def _check_ids(self, sim):
+        """Once, at the first sample (before any step): the ids hold particles of this scene, and
+        not only water; else every sample would be a force of 0 on nothing."""
+        from .model import KIND_NAMES
+
+        lo, hi = self.ids
+        m, s = sim.model, sim.state
+        n = int(s.particle_count.numpy()[0])
+        pid, kind = m.particle_id.numpy()[:n], m.particle_kind.numpy()[:n]
+        inside = (pid >= lo) & (pid < hi)
+        label = f"solid {self.solid!r} (ids {lo}..{hi})" if isinstance(self.solid, str) else f"ids ({lo}, {hi})"
+        if not np.any(inside):
+            top = int(pid.max()) + 1 if n else 0
+            raise ValueError(f"SolidForce: {label} hold no particle of this scene (its ids are 0..{top - 1}; allowed "
+                             f"0 <= id_lo < id_hi <= {top})")
+        water = {KIND_NAMES[k] for k in ("fluid", "inflow", "removed")}
+        if np.all(np.isin(kind[inside], list(water))):
+            raise ValueError(f"SolidForce: {label} are water particles only: the force is on a solid (wall or body particles)")
+        self._checked = True
 
     def get(self, consumer, sim):
         key = id(consumer)
@@ -599,18 +622,20 @@ class SolidForce(Diagnostic):
                 lo, hi = (int(v) for v in solid)
             except (TypeError, ValueError):
                 raise ValueError(f"SolidForce: solid = {solid!r}: give a solid's name (str) or (id_lo, id_hi) particle ids") from None
-            if not 0 <= lo <= hi:
-                raise ValueError(f"SolidForce: solid ids ({lo}, {hi}): allowed 0 <= id_lo <= id_hi")
+            if not 0 <= lo < hi:
+                raise ValueError(f"SolidForce: solid ids ({lo}, {hi}): allowed 0 <= id_lo < id_hi (an empty range is no solid)")
             solid, label = (lo, hi), f"{lo}_{hi}"
         ref = np.asarray(moment_about, np.float64)
         if ref.shape != (3,) or not np.all(np.isfinite(ref)):
             raise ValueError(f"SolidForce: moment_about = {moment_about!r} must be three finite numbers (m)")
         if not math.isfinite(float(slope_angle)):
             raise ValueError(f"SolidForce: slope_angle = {slope_angle!r} must be finite (rad)")
+        if name is not None:
+            _series_name("SolidForce", name)  # '/' would make nested HDF5 groups of the run file's series
         self.name = str(name) if name is not None else f"force_{label}"
         self._base = self.name  # the companions' prefix
-        if not self.name:
-            raise ValueError("SolidForce: name = '': give a series name")
+        if "/" in self.name:
+            raise ValueError(f"SolidForce: solid = {label!r} makes the series name {self.name!r}: give name= without '/'")
         self.solid = solid
         self.slope_angle = float(slope_angle)
         self.moment_about = tuple(ref.tolist())
