@@ -3,6 +3,7 @@ an error naming the parameter and what is allowed, where it used to be ignored, 
 parameter, end in a traceback from deep inside, or hang. None of these tests steps a simulation."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -349,3 +350,33 @@ def test_a_scene_file_that_does_not_load_is_one_error_line(tmp_path, capsys, tex
     for w in words:
         assert w in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_add_fluid_that_would_add_no_water_is_refused():
+    # each used to build without a word and no water (add_solid refuses a solid too thin already)
+    box = Box((0.0, 0.0, 0.0), (0.2, 0.2, 0.2))
+    cases = [
+        (lambda b: b.add_fluid(Box((0.0, 0.0, 0.0), (0.2, 0.2, 1e-4))), "holds no lattice cell centre at d0 = 0.05 m"),
+        (lambda b: b.add_fluid(box, below=-5.0), "all of it lies above below = -5 m"),
+        (lambda b: (b.add_solid(box), b.add_fluid(box)), "every cell of it is inside a solid or an earlier fluid region"),
+    ]
+    for add, why in cases:
+        b = SceneBuilder(0.05)
+        add(b)
+        with pytest.raises(ValueError, match=r"add_fluid region \d \(Box, bounds .*\) adds no water: (it )?" + why):
+            b.build_solids()
+    b = SceneBuilder(0.05)
+    b.origin = (math.nan, 0.0, 0.0)
+    b.add_fluid(box)
+    with pytest.raises(ConfigError, match="origin = "):  # was NaN lattice positions: no water, RuntimeWarnings only
+        b.build_solids()
+    b = SceneBuilder(0.05)
+    for kw, words in ((dict(velocity=(1.0, 2.0)), "velocity = (1.0, 2.0) must be three finite numbers"),
+                      (dict(below="x"), "below = 'x' must be a finite number")):
+        with pytest.raises(ValueError, match=re.escape(words)):
+            b.add_fluid(box, **kw)
+    with pytest.raises(ValueError, match="region = 'not a shape' must be a warpmps.geometry shape"):
+        b.add_fluid("not a shape")  # was an AttributeError at build_solids
+    b.add_fluid(box)
+    b.build_solids()
+    assert b.count == 64  # the right way: 4 x 4 x 4 cells

@@ -290,11 +290,15 @@ class SceneBuilder:
         Filled after the solids, in the order added; a cell already filled is not filled twice."""
         if self._built:
             raise ValueError("add_fluid after build_solids: add every fluid region before the solids are filled")
+        from .config import check_range, check_vector
+
+        if not hasattr(region, "inside") or not hasattr(region, "bounds"):
+            raise ValueError(f"region = {region!r} must be a warpmps.geometry shape (bounds() and inside(points, device))")
         if kind not in ("fluid", "inflow"):
             raise ValueError(f"kind = {kind!r}: choose 'fluid' or 'inflow'")
-        if below is not None and not np.isfinite(below):
-            raise ValueError(f"below = {below!r} must be a finite height (m)")
-        v = None if velocity is None else np.asarray(velocity, np.float64).reshape(3)
+        if below is not None:
+            check_range("below", below)
+        v = None if velocity is None else check_vector("velocity", velocity, unit="m/s")
         self._fluids.append((region, None if below is None else float(below), v, kind))
 
     def build_solids(self):
@@ -307,8 +311,10 @@ class SceneBuilder:
         self._built = True
         if not self._solids and not self._fluids:
             return
+        from .config import check_vector
+
         d = self.d0
-        origin = np.asarray(self.origin, np.float64)
+        origin = check_vector("origin", self.origin, note="the lattice of add_solid and add_fluid")
         boxes = [s[0].bounds() for s in self._solids]
         finite = [r[0].bounds() for r in self._fluids]
         finite = [(lo, hi) for lo, hi in finite if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))]
@@ -359,10 +365,21 @@ class SceneBuilder:
                 self.add_particles(pts[mine & (dist > wl) & (dist <= wl + dl)], "dummy", part=name if name.isidentifier() else None)
             self.solids[name] = (start, self.count)
         filled = solid.ravel().copy()
-        for region, below, v, kind in self._fluids:
-            ins = np.asarray(region.inside(pts, self.device), bool) & ~filled
+        for k, (region, below, v, kind) in enumerate(self._fluids):
+            inside = np.asarray(region.inside(pts, self.device), bool)
+            ins = inside & ~filled
             if below is not None:
                 ins &= pts[:, 2] < below
+            if not np.any(ins):  # a region that fills nothing is a mistake: say which and why
+                label = f"add_fluid region {k} ({type(region).__name__}, bounds {np.round(region.bounds()[0], 6).tolist()} to " \
+                        f"{np.round(region.bounds()[1], 6).tolist()} m)"
+                if not np.any(inside):
+                    why = f"it holds no lattice cell centre at d0 = {d:g} m (thinner than d0, or drawn in other units?)"
+                elif below is not None and not np.any(inside & (pts[:, 2] < below)):
+                    why = f"all of it lies above below = {below:g} m"
+                else:
+                    why = "every cell of it is inside a solid or an earlier fluid region"
+                raise ValueError(f"{label} adds no water: {why}")
             filled |= ins
             self.add_particles(pts[ins], kind, velocity=v)
 
