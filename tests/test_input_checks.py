@@ -380,3 +380,66 @@ def test_add_fluid_that_would_add_no_water_is_refused():
     b.add_fluid(box)
     b.build_solids()
     assert b.count == 64  # the right way: 4 x 4 x 4 cells
+
+
+def _usd_box(path, meters_per_unit=1.0, up_axis="Z"):
+    """A unit box on a USD stage with the given metadata (the layer's text, so any value can be written)."""
+    from warpmps.meshes import box_mesh, write_usd_mesh
+
+    write_usd_mesh(path, box_mesh((0, 0, 0), (1, 1, 1)))
+    text = path.read_text()
+    text = text.replace("metersPerUnit = 1", f"metersPerUnit = {meters_per_unit}").replace('upAxis = "Z"', f'upAxis = "{up_axis}"')
+    path.write_text(text)
+    return path
+
+
+def test_mesh_files_and_mesh_helpers_refuse_bad_input(tmp_path):
+    from warpmps import meshes
+    from warpmps.bodies import mesh_shape
+    from warpmps.geometry import MeshSolid
+
+    pytest.importorskip("trimesh")
+    ok = _usd_box(tmp_path / "ok.usda")
+    assert meshes.load_mesh(ok).volume() == pytest.approx(1.0)
+    # metersPerUnit = -1 used to mirror the box to [-1, 0]^3 without a word; upAxis X was read as Z
+    for mpu in ("-1", "0", "nan", "inf"):
+        with pytest.raises(ValueError, match=r"metersPerUnit = .* must be a finite number > 0"):
+            meshes.load_mesh(_usd_box(tmp_path / f"mpu_{mpu}.usda", meters_per_unit=mpu))
+    with pytest.raises(ValueError, match="upAxis = 'X' is not a USD up axis: allowed 'Y' or 'Z'"):
+        meshes.load_mesh(_usd_box(tmp_path / "x_up.usda", up_axis="X"))
+    # files that are not what their name says: KeyError 'x', reshape errors, pxr.Tf.ErrorException
+    for ext in (".ply", ".off", ".obj", ".usda"):
+        bad = tmp_path / f"garbage{ext}"
+        bad.write_text("this is not a mesh\n1 2\n")
+        with pytest.raises(ValueError, match=rf"cannot read mesh file .*garbage\{ext}'|has no triangles"):
+            meshes.load_mesh(bad)
+    meshes.write_stl(tmp_path / "b.stl", meshes.box_mesh((0, 0, 0), (1, 1, 1)))
+    with pytest.raises(ValueError, match="prim_path = '/M' picks a prim of a USD file"):
+        meshes.load_mesh(tmp_path / "b.stl", prim_path="/M")  # was ignored
+    with pytest.raises(ValueError, match="path = 123 must be a mesh file's path"):
+        meshes.load_mesh(123)
+    with pytest.raises(ValueError, match="MeshSolid: mesh = None"):
+        MeshSolid(None)
+    # vectors of the wrong length: numpy's reshape and broadcast messages named no argument
+    for make, words in (
+        (lambda: meshes.box_mesh((0, 0), (1, 1)), "mesh 'box': lo = (0, 0) must be three finite numbers"),
+        (lambda: meshes.sphere_mesh((0, 0), 1.0), "mesh 'sphere': center = (0, 0)"),
+        (lambda: meshes.cylinder_mesh((0, 0), 1.0, 1.0), "mesh 'cylinder': center = (0, 0)"),
+        (lambda: meshes.extrusion_mesh([(0, 0), (1, 0), (0, 1)], 1.0, origin=(0, 0)), "mesh 'extrusion': origin = (0, 0)"),
+        (lambda: meshes.box_mesh((0, 0, 0), (1, 1, 1)).transformed(translation=(0, 0)), "translation = (0, 0)"),
+        (lambda: meshes.box_mesh((0, 0, 0), (1, 1, 1)).transformed(scale=(1, 1)), "scale = (1, 1) must be one number or three"),
+        (lambda: meshes.box_mesh((0, 0, 0), (1, 1, 1)).transformed(rotation=(0, 0, 1)), "rotation = (0, 0, 1) must be a quaternion"),
+        # resolution: each subdivision is 4x the triangles (12 would be 335 M, several GB)
+        (lambda: meshes.sphere_mesh((0, 0, 0), 1.0, subdivisions=12), "subdivisions = 12 is out of range: allowed 0..8"),
+        (lambda: meshes.cylinder_mesh((0, 0, 0), 1.0, 1.0, segments=2_000_000), "segments = 2000000 is out of range: allowed 3..100000"),
+        (lambda: meshes.write_usd_mesh(tmp_path / "m.usda", meshes.box_mesh((0, 0, 0), (1, 1, 1)), prim_path="Mesh"),
+         "prim_path = 'Mesh' must be an absolute USD prim path"),
+        (lambda: meshes.write_usd_mesh(tmp_path / "m.usda", "not a mesh"), "mesh = 'not a mesh' must be a warpmps.meshes.TriangleMesh"),
+        (lambda: mesh_shape("log.stl", 0.05, 500.0), "mesh = 'log.stl' must be a warpmps.meshes.TriangleMesh"),
+    ):
+        with pytest.raises(ValueError, match=re.escape(words)):
+            make()
+    # a body mesh far too large for its d0 (a mesh in mm read as m) meets the memory check, not
+    # numpy's "Unable to allocate 59.8 GiB"
+    with pytest.raises(ConfigError, match=r"the body mesh 'box' would not fit at d0 = 0.001 m: .*make the mesh \(200 x 200 x 200 m"):
+        mesh_shape(meshes.box_mesh((0, 0, 0), (200, 200, 200)), 0.001, 500.0)

@@ -291,6 +291,8 @@ def mesh_shape(mesh, d0, density, small_ratio=0.29, small_particles=True, device
     d = float(d0)
     check_range("d0", d, 0.0, None, lo_open=True)
     check_range("small_ratio", small_ratio, 0.0, 1.0, lo_open=True)
+    if not isinstance(mesh, _meshes.TriangleMesh):
+        raise ValueError(f"mesh = {mesh!r} must be a warpmps.meshes.TriangleMesh (load a file with warpmps.meshes.load_mesh)")
     lo, hi = mesh.bounds()
     lo = np.asarray(lo, np.float64)
     hi = np.asarray(hi, np.float64)
@@ -304,6 +306,10 @@ def mesh_shape(mesh, d0, density, small_ratio=0.29, small_particles=True, device
     # candidate cells: every centre in [lo - d/2, hi + d/2]
     i_min = np.floor((lo - o) / d - 0.5).astype(np.int64)
     i_max = np.ceil((hi - o) / d - 0.5).astype(np.int64)
+    span = hi - lo
+    check_lattice([float(v) for v in (i_max - i_min + 1)], d, what=f"the body mesh {mesh.name!r}",
+                  sizes="the mesh ({} m; drawn in mm and read as m?)".format(" x ".join(f"{v:.4g}" for v in span)),
+                  smallest=float(np.min(span)))
     axes = [o[a] + (np.arange(i_min[a], i_max[a] + 1) + 0.5) * d for a in range(3)]
     shape3 = tuple(len(x) for x in axes)
     g = np.meshgrid(*axes, indexing="ij")

@@ -27,6 +27,7 @@ Shapes (all lengths in m):
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -325,6 +326,8 @@ class MeshSolid(Shape):
         from . import meshes
 
         if not isinstance(mesh, meshes.TriangleMesh):
+            if not isinstance(mesh, (str, os.PathLike)):
+                raise ValueError(f"MeshSolid: mesh = {mesh!r} must be a warpmps.meshes.TriangleMesh or a mesh file's path")
             mesh = meshes.load_mesh(mesh, prim_path=prim_path)
         mesh = mesh.transformed(scale=scale, rotation=rotation, translation=translation)
         mesh.check_closed()

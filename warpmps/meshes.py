@@ -23,18 +23,23 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
+import os
 import pathlib
 import warnings
 
 import numpy as np
 import warp as wp
 
+from .config import check_vector
 from .kernels import mesh_inside as _mesh_inside_kernels
 
 USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
 TRIMESH_EXTENSIONS = (".stl", ".obj", ".ply", ".off", ".glb")
 MESH_EXTENSIONS = USD_EXTENSIONS + TRIMESH_EXTENSIONS
 _TRIMESH_HINT = 'pip install "warpmps[meshes]"'
+MAX_SUBDIVISIONS = 8  # sphere_mesh: 20 * 4^8 = 1.3 M triangles (4 s); each more level is 4x the triangles
+MAX_SEGMENTS = 100_000  # cylinder_mesh: 400,000 triangles
 
 __all__ = [
     "MESH_EXTENSIONS",
@@ -152,13 +157,14 @@ class TriangleMesh:
         (normalised here), then translated by ``translation`` (m). A scale with an odd number of
         negative factors mirrors the mesh; the triangles are then reversed so that they still face
         outward."""
-        s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (3,)).copy()
+        try:
+            s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (3,)).copy()
+        except (TypeError, ValueError):
+            raise ValueError(f"mesh {self.name!r}: scale = {scale!r} must be one number or three (per axis)") from None
         if not np.all(np.isfinite(s)) or np.any(s == 0.0):
             raise ValueError(f"mesh {self.name!r}: scale must be finite and non-zero, got {s.tolist()}")
         R = _quat_to_matrix(rotation, self.name)
-        tr = np.asarray(translation, dtype=np.float64).reshape(3)
-        if not np.all(np.isfinite(tr)):
-            raise ValueError(f"mesh {self.name!r}: translation must be finite, got {tr.tolist()}")
+        tr = check_vector(f"mesh {self.name!r}: translation", translation)
         v = (self.vertices * s) @ R.T + tr
         t = self.triangles.copy()
         if np.prod(np.sign(s)) < 0:
@@ -279,7 +285,10 @@ def _winding_number(point, vertices, triangles):
 
 def _quat_to_matrix(q, name):
     """Rotation matrix of the quaternion q = (x, y, z, w), normalised."""
-    q = np.asarray(q, dtype=np.float64).reshape(4)
+    try:
+        q = np.asarray(q, dtype=np.float64).reshape(4)
+    except (TypeError, ValueError):
+        raise ValueError(f"mesh {name!r}: rotation = {q!r} must be a quaternion of four numbers (x, y, z, w)") from None
     n = np.linalg.norm(q)
     if not np.isfinite(n) or n == 0.0:
         raise ValueError(f"mesh {name!r}: rotation must be a non-zero quaternion (x, y, z, w), got {q.tolist()}")
@@ -319,9 +328,9 @@ def _to_world(uvw, frame, origin):
 def box_mesh(lo, hi, name="box") -> TriangleMesh:
     """Axis-aligned box from corner ``lo`` to corner ``hi`` (m, hi > lo on every axis): 8 vertices,
     12 outward-facing triangles."""
-    lo = np.asarray(lo, dtype=np.float64).reshape(3)
-    hi = np.asarray(hi, dtype=np.float64).reshape(3)
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+    lo = check_vector(f"mesh {name!r}: lo", lo)
+    hi = check_vector(f"mesh {name!r}: hi", hi)
+    if not np.all(hi > lo):
         raise ValueError(f"mesh {name!r}: box needs finite corners with hi > lo on every axis, got lo={lo.tolist()}, hi={hi.tolist()}")
     # vertex k has x from bit 0, y from bit 1, z from bit 2
     v = np.array([[hi[0] if k & 1 else lo[0], hi[1] if k & 2 else lo[1], hi[2] if k & 4 else lo[2]] for k in range(8)])
@@ -349,8 +358,9 @@ def cylinder_mesh(center, radius, length, axis="z", segments=64, name="cylinder"
     n = int(segments)
     r = float(radius)
     L = float(length)
-    if n < 3:
-        raise ValueError(f"mesh {name!r}: a cylinder needs at least 3 segments, got {segments}")
+    if not 3 <= n <= MAX_SEGMENTS:
+        raise ValueError(f"mesh {name!r}: segments = {segments} is out of range: allowed 3..{MAX_SEGMENTS} (4 triangles each)")
+    center = check_vector(f"mesh {name!r}: center", center)
     if not (r > 0 and L > 0 and np.isfinite(r) and np.isfinite(L)):
         raise ValueError(f"mesh {name!r}: cylinder radius and length must be positive, got {radius}, {length}")
     frame = _axis_frame(axis, name)
@@ -388,8 +398,10 @@ def sphere_mesh(center, radius, subdivisions=3, name="sphere") -> TriangleMesh:
     s = int(subdivisions)
     if not (r > 0 and np.isfinite(r)):
         raise ValueError(f"mesh {name!r}: sphere radius must be positive, got {radius}")
-    if s < 0:
-        raise ValueError(f"mesh {name!r}: subdivisions must be >= 0, got {subdivisions}")
+    if not 0 <= s <= MAX_SUBDIVISIONS:
+        raise ValueError(f"mesh {name!r}: subdivisions = {s} is out of range: allowed 0..{MAX_SUBDIVISIONS} "
+                         f"(20 * 4^s triangles: {20 * 4**MAX_SUBDIVISIONS:,} at {MAX_SUBDIVISIONS})")
+    center = check_vector(f"mesh {name!r}: center", center)
     g = 0.5 * (1.0 + np.sqrt(5.0))
     v = []
     for a, b in itertools.product((-1.0, 1.0), (-g, g)):
@@ -518,6 +530,7 @@ def extrusion_mesh(polygon_2d, length, axis="x", origin=(0.0, 0.0, 0.0), name="e
     if not (L > 0 and np.isfinite(L)):
         raise ValueError(f"mesh {name!r}: extrusion length must be positive, got {length}")
     frame = _axis_frame(axis, name)
+    origin = check_vector(f"mesh {name!r}: origin", origin)
     p = _polygon(polygon_2d, name)
     n = len(p)
     cap = _ear_clip(p, name)
@@ -563,6 +576,8 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
     validated (finite, indices in range) but not checked for closedness: see
     :meth:`TriangleMesh.check_closed`.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"path = {path!r} must be a mesh file's path (str or pathlib.Path)")
     path = pathlib.Path(path)
     ext = path.suffix.lower()
     allowed = ", ".join(MESH_EXTENSIONS)
@@ -572,11 +587,16 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
         raise FileNotFoundError(f"mesh file {str(path)!r} not found (allowed extensions: {allowed})")
     if ext in USD_EXTENSIONS:
         return _load_usd(path, prim_path, name)
+    if prim_path is not None:
+        raise ValueError(f"prim_path = {prim_path!r} picks a prim of a USD file; {str(path)!r} is a {ext} file: leave it out")
     try:
         import trimesh  # noqa: PLC0415  (optional dependency)
     except ImportError as exc:
         raise ImportError(f"loading {path.suffix} meshes ({str(path)!r}) needs trimesh: {_TRIMESH_HINT}") from exc
-    tm = trimesh.load_mesh(str(path))
+    try:
+        tm = trimesh.load_mesh(str(path))
+    except Exception as exc:  # trimesh's parsers raise KeyError, ValueError, ... on a file that is not what its name says
+        raise ValueError(f"cannot read mesh file {str(path)!r} as {ext} (not such a file, or a damaged one): {type(exc).__name__}: {exc}") from None
     if isinstance(tm, trimesh.Scene):
         tm = tm.to_mesh() if hasattr(tm, "to_mesh") else tm.dump(concatenate=True)
     v = np.asarray(tm.vertices, dtype=np.float64)
@@ -594,7 +614,11 @@ def _y_up_to_z_up(v):
 def _load_usd(path, prim_path, name):
     from pxr import Usd, UsdGeom  # noqa: PLC0415  (pxr is a dependency; imported on use to keep import light)
 
-    stage = Usd.Stage.Open(str(path))
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Exception as exc:  # pxr.Tf.ErrorException: a file USD cannot parse
+        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"cannot read mesh file {str(path)!r} as {path.suffix} (not a USD file, or a damaged one): {first}") from None
     if stage is None:
         raise ValueError(f"cannot open USD stage {str(path)!r}")
     if prim_path is not None:
@@ -611,8 +635,13 @@ def _load_usd(path, prim_path, name):
     if name is None:
         name = f"{path.name}:{prims[0].GetPath()}" if len(prims) == 1 else path.name
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+    if not (math.isfinite(mpu) and mpu > 0.0):  # -1 mirrored the mesh; 0, nan and inf failed later with other messages
+        raise ValueError(f"USD file {str(path)!r}: metersPerUnit = {mpu!r} must be a finite number > 0 (metres per stage unit)")
     authored = stage.HasAuthoredMetadata(UsdGeom.Tokens.upAxis)
-    y_up = authored and UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
+    up = UsdGeom.GetStageUpAxis(stage)
+    if authored and up not in (UsdGeom.Tokens.y, UsdGeom.Tokens.z):
+        raise ValueError(f"USD file {str(path)!r}: upAxis = {str(up)!r} is not a USD up axis: allowed 'Y' or 'Z'")
+    y_up = authored and up == UsdGeom.Tokens.y
     if not authored:
         warnings.warn(f"USD file {str(path)!r} does not author upAxis: its mesh is taken as Z up (USD's own fallback is Y; "
                       "author upAxis on the stage if the mesh comes in lying on its side)", stacklevel=3)
@@ -663,6 +692,12 @@ def write_usd_mesh(path, mesh: TriangleMesh, prim_path="/Mesh", meters_per_unit=
     path = pathlib.Path(path)
     if path.suffix.lower() not in (".usd", ".usda", ".usdc"):
         raise ValueError(f"cannot write USD mesh {str(path)!r}: extension must be one of .usd, .usda, .usdc")
+    if not isinstance(mesh, TriangleMesh):
+        raise ValueError(f"mesh = {mesh!r} must be a warpmps.meshes.TriangleMesh")
+    if not (isinstance(prim_path, str) and Sdf.Path.IsValidPathString(prim_path) and Sdf.Path(prim_path).IsAbsolutePath()
+            and Sdf.Path(prim_path).IsPrimPath()):
+        raise ValueError(f"prim_path = {prim_path!r} must be an absolute USD prim path such as '/Mesh' or '/World/Bridge' "
+                         "(letters, digits and _ between the slashes)")
     mpu = float(meters_per_unit)
     if not (mpu > 0 and np.isfinite(mpu)):
         raise ValueError(f"mesh {mesh.name!r}: meters_per_unit must be positive, got {meters_per_unit}")
