@@ -443,3 +443,55 @@ def test_mesh_files_and_mesh_helpers_refuse_bad_input(tmp_path):
     # numpy's "Unable to allocate 59.8 GiB"
     with pytest.raises(ConfigError, match=r"the body mesh 'box' would not fit at d0 = 0.001 m: .*make the mesh \(200 x 200 x 200 m"):
         mesh_shape(meshes.box_mesh((0, 0, 0), (200, 200, 200)), 0.001, 500.0)
+
+
+def test_a_scheduler_address_where_another_service_answers_is_refused(tmp_path, capsys):
+    """Something that is not a Dask scheduler answers (here an HTTP-like reply): Dask's handshake
+    read its bytes as a message length and asked for 3 EiB (a MemoryError traceback); now one
+    error line, before any member runs."""
+    import socket
+    import threading
+
+    pytest.importorskip("distributed")
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(5)
+    port = srv.getsockname()[1]
+
+    def serve():
+        while True:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            try:
+                c.recv(1024)
+                c.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n")
+            except OSError:
+                pass
+            c.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        rc = cli_main(["sweep", "dam_break_small", "--quiet", "--duration", "0.001", "--out", str(tmp_path / "sweep"),
+                       "--scheduler", f"tcp://127.0.0.1:{port}"])
+    finally:
+        srv.close()
+    err = capsys.readouterr().err
+    assert rc == 2 and "is not a Dask scheduler" in err and "Traceback" not in err, err
+
+
+def test_series_lookups_and_the_blocking_rule_refuse_what_is_not_there():
+    from warpmps.ensemble.sweep import blocking
+
+    sim = warpmps.Simulation("hydrostatic", device="cpu", length=0.2, width=0.2, d0=0.05)
+    with pytest.raises(KeyError, match="no series 'nope' in this run: allowed 'time'"):  # was a bare KeyError: 'nope'
+        sim.series_array("nope")
+    with pytest.raises(KeyError, match="no body series 'nope': allowed 'position'"):
+        sim.bodies_array("nope")
+    t = [0.0, 0.5, 1.0]
+    with pytest.raises(ConfigError, match="hold_time = -1"):  # every held log was "blocked"
+        blocking(t, [[True], [True], [True]], hold_time=-1)
+    with pytest.raises(ValueError, match=r"held has the shape \(2, 1\): it must be \[T, K\] with T = 3"):
+        blocking(t, [[True], [True]])
+    assert blocking(t, [True, True, True], hold_time=1.0)["blocked"]  # [T]: one log

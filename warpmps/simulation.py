@@ -248,6 +248,8 @@ class Simulation(StateClock):
 
     def bodies_array(self, name):
         """/bodies/<name> as a numpy array [T, K, 3 or 4]."""
+        if name not in self.bodies:
+            raise KeyError(f"no body series {name!r}: allowed {', '.join(map(repr, self.bodies))}")
         return np.asarray(self.bodies[name])
 
     def run(self, duration: float | None = None, progress: bool = False, raise_on_trip: bool = True, on_output=None, outputs=None):
@@ -356,6 +358,9 @@ class Simulation(StateClock):
         return self._stop_reason is not None
 
     def series_array(self, name):
+        """The series ``name`` (sampled at the output times ``series_array("time")``) as a numpy array."""
+        if name not in self.series:
+            raise KeyError(f"no series {name!r} in this run: allowed {', '.join(map(repr, self.series))}")
         return np.asarray(self.series[name])
 
     # ------------------------------------------------------------------ restart

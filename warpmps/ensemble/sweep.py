@@ -340,8 +340,14 @@ def blocking(times, held, hold_time=1.0) -> dict:
         ``blocked``, ``first_hold_time``, ``blocked_time``, ``longest_hold`` (see the module
         docstring; NaN where undefined).
     """
+    from ..config import check_range
+
+    check_range("hold_time", hold_time, 0.0, None)  # -1 s made every held log "blocked"
     t = np.asarray(times, np.float64)
-    h = np.asarray(held, bool).reshape(len(t), -1) if len(t) else np.zeros((0, 0), bool)
+    h = np.asarray(held, bool)
+    if len(t) and (h.ndim not in (1, 2) or h.shape[0] != len(t)):
+        raise ValueError(f"held has the shape {h.shape}: it must be [T, K] with T = {len(t)}, one row per output time")
+    h = h.reshape(len(t), -1) if len(t) else np.zeros((0, 0), bool)
     tol = 1e-9 * max(1.0, abs(float(hold_time)))
     first = float(t[np.argmax(h.any(axis=1))]) if h.size and h.any() else math.nan
     blocked_at = math.inf
@@ -1027,6 +1033,10 @@ class Sweep:
                 return Client(self.scheduler, timeout="10s"), None
             except (OSError, TimeoutError, ValueError) as e:
                 raise ConfigError(f"scheduler = {self.scheduler!r}: cannot reach a Dask scheduler there ({e})") from None
+            except Exception as e:  # something else answered: Dask's handshake reads its reply as a message header
+                # (an HTTP server's bytes became a 3 EiB allocation: MemoryError), or fails another way
+                raise ConfigError(f"scheduler = {self.scheduler!r}: the service at that address is not a Dask scheduler "
+                                  f"({type(e).__name__}: {str(e)[:200]})") from None
         n = self._local_workers()
         try:
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR)
