@@ -495,3 +495,21 @@ def test_series_lookups_and_the_blocking_rule_refuse_what_is_not_there():
     with pytest.raises(ValueError, match=r"held has the shape \(2, 1\): it must be \[T, K\] with T = 3"):
         blocking(t, [[True], [True]])
     assert blocking(t, [True, True, True], hold_time=1.0)["blocked"]  # [T]: one log
+
+
+def test_writers_refuse_a_suffix_their_viewers_would_not_open(tmp_path):
+    from warpmps import meshes
+    from warpmps.io.vtkhdf import export_vtkhdf, write_vtkhdf
+
+    with pytest.raises(ValueError, match=r"path = '.*x.txt': an STL file is named .stl"):
+        meshes.write_stl(tmp_path / "x.txt", meshes.box_mesh((0, 0, 0), (1, 1, 1)))
+    for fn in (lambda out: write_vtkhdf([], out), lambda out: export_vtkhdf(tmp_path / "none.frames.h5", out)):
+        with pytest.raises(ValueError, match=r"out_path = '.*x.txt': a VTKHDF file is named .vtkhdf"):
+            fn(tmp_path / "x.txt")  # refused before the frames are read
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_key_given_in_overrides_and_as_a_keyword_is_refused():
+    with pytest.raises(ConfigError, match=r"d0 is given twice \(d0=0.02 in overrides and d0=0.01 as a keyword\)"):
+        make_case("dam_break_small", {"d0": 0.02}, d0=0.01)  # the keyword used to win silently (the CLI refuses --set twice)
+    assert make_case("dam_break_small", {"d0": 0.02}, beta=0.9).scene.d0 == 0.02

@@ -725,6 +725,10 @@ def write_stl(path, mesh: TriangleMesh):
     """Write ``mesh`` as binary STL (numpy only): an 80-byte header, the triangle count, then per
     triangle its unit normal (zero for a degenerate one) and three vertices as float32 (metres, STL
     has no unit) and a zero attribute word."""
+    if not isinstance(mesh, TriangleMesh):
+        raise ValueError(f"mesh = {mesh!r} must be a warpmps.meshes.TriangleMesh")
+    if pathlib.Path(path).suffix.lower() != ".stl":
+        raise ValueError(f"path = {str(path)!r}: an STL file is named .stl")
     a, b, c = mesh._corners()
     nrm = np.cross(b - a, c - a)
     ln = np.linalg.norm(nrm, axis=1, keepdims=True)

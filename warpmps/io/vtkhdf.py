@@ -279,6 +279,17 @@ def _check_slope(slope_angle):
         raise ValueError(f"slope_angle = {slope_angle!r}: allowed a number in [-pi/2, pi/2] (rad), the channel's slope")
 
 
+VTKHDF_SUFFIXES = (".vtkhdf", ".hdf")
+"""The suffixes ParaView opens as VTKHDF (its reader picks files by suffix)."""
+
+
+def _check_out(out_path):
+    out_path = os.fspath(out_path)
+    if os.path.splitext(out_path)[1].lower() not in VTKHDF_SUFFIXES:
+        raise ValueError(f"out_path = {out_path!r}: a VTKHDF file is named .vtkhdf (or .hdf), the suffixes ParaView opens it by")
+    return out_path
+
+
 def write_vtkhdf(frames, out_path, slope_angle=0.0):
     """Write ``frames`` (what :func:`warpmps.io.frames.read_frames` yields: (time, rows, body
     positions, body orientations) per frame) to ``out_path`` as a temporal VTKHDF
@@ -289,7 +300,7 @@ def write_vtkhdf(frames, out_path, slope_angle=0.0):
     holds no frame; one naming the frame when a frame's rows disagree in length or hold an unknown
     kind code. slope_angle (rad): the frames are in a channel frame on that slope, and are written
     turned into the world's axes (see the module docstring)."""
-    out_path = os.fspath(out_path)
+    out_path = _check_out(out_path)
     _check_slope(slope_angle)
     frames = list(frames)
     if not frames:
@@ -336,6 +347,7 @@ def export_vtkhdf(frames_path, out_path, slope_angle=None):
     ``frames_path`` is raised when it holds no frame. Returns ``out_path``."""
     from .frames import read_frames
 
+    _check_out(out_path)
     if slope_angle is not None:
         _check_slope(slope_angle)
     frames = list(read_frames(frames_path))

@@ -94,6 +94,10 @@ def make_case(scene, overrides: dict | None = None, strings: bool = False, **kwa
     sc = resolve_scene(scene)
     name = sc.name
     values = dict(overrides or {})
+    both = sorted(set(values) & set(kwargs))
+    if both:  # the keyword used to win without a word
+        k = both[0]
+        raise ConfigError(f"{k} is given twice ({k}={values[k]!r} in overrides and {k}={kwargs[k]!r} as a keyword): give it once")
     values.update(kwargs)
     keys = allowed_keys(sc)
     groups = {"scene": dict(sc.param_defaults or {}), "solver": dict(sc.solver_defaults or {}), "run": dict(sc.run_defaults or {})}
