@@ -513,3 +513,25 @@ def test_a_key_given_in_overrides_and_as_a_keyword_is_refused():
     with pytest.raises(ConfigError, match=r"d0 is given twice \(d0=0.02 in overrides and d0=0.01 as a keyword\)"):
         make_case("dam_break_small", {"d0": 0.02}, d0=0.01)  # the keyword used to win silently (the CLI refuses --set twice)
     assert make_case("dam_break_small", {"d0": 0.02}, beta=0.9).scene.d0 == 0.02
+
+
+def test_batch_and_simulation_objects_of_the_wrong_kind_are_refused():
+    import dataclasses
+
+    from warpmps.batch import Batch
+
+    sim = warpmps.Simulation("dam_break_small", device="cpu")
+    with pytest.raises(ConfigError, match="member 1 = 'x' is not a warpmps.Simulation"):  # was an AttributeError
+        Batch([sim, "x"])
+    other = warpmps.Simulation("dam_break_small", device="cpu")
+    batch = Batch([sim, other])
+    for k in (7, -1, 1.0, True):  # 7 was an IndexError; -1 loaded the last member
+        with pytest.raises(ConfigError, match=r"k = .* is not a member of this batch: allowed 0..1"):
+            batch.load(k)
+    with pytest.raises(ConfigError, match="case.scene = None must be the scene's Params"):
+        warpmps.Simulation(dataclasses.replace(sim.case, scene=None), device="cpu")  # was an AttributeError
+    lone = warpmps.Simulation("dam_break_small", device="cpu")
+    lone.on_batch = 5
+    with pytest.raises(ConfigError, match="on_batch = 5 must be a function"):  # was a TypeError after the first batch of steps
+        lone.run(0.01)
+    assert lone.steps == 0

@@ -78,8 +78,13 @@ def check_members(sims):
     reason; returns nothing."""
     from .emitters import Inflow, LogFeeder, Outflow
 
+    from .simulation import Simulation
+
     if not sims:
         raise ConfigError("members: an empty list; allowed one or more Simulations of one case")
+    for k, sim in enumerate(sims):
+        if not isinstance(sim, Simulation):
+            raise ConfigError(f"member {k} = {sim!r} is not a warpmps.Simulation: a batch's members are Simulations of one case")
     first = sims[0]
     seen = {}
     for k, sim in enumerate(sims):
@@ -265,6 +270,8 @@ class Batch(StateClock):
         (``members[k]``), where its diagnostics, fates and outputs read them. Raises GuardTrip
         (cause "particle capacity exhausted") when the member holds more particles than its own
         capacity (it drew on the others' share of the batch's slots)."""
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < self.count:
+            raise ConfigError(f"k = {k!r} is not a member of this batch: allowed 0..{self.count - 1}")
         sim = self.members[k]
         m, s, dev = self.model, self.state, self.device
         launch(member_kernels.member_mask, m.capacity, [s.particle_count, int(k), m.particles], [self._mask], dev)

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import time as _time
@@ -104,7 +105,9 @@ class Simulation(StateClock):
 
     def __init__(self, case=scenes.DEFAULT_CASE, device=None, **overrides):
         if not isinstance(case, Case):
-            case = scenes.make_case(case, overrides)  # case = None raises ConfigError naming the choices
+            case = scenes.make_case(case, overrides)
+        elif case.scene is None or not dataclasses.is_dataclass(case.scene):
+            raise ConfigError(f"case.scene = {case.scene!r} must be the scene's Params: build the Case with make_case")  # case = None raises ConfigError naming the choices
         elif overrides:
             raise ConfigError("pass overrides with a case name or a Scene, or build the Case with make_case")
         self.case = case
@@ -270,6 +273,8 @@ class Simulation(StateClock):
             raise ConfigError(f"duration = {duration!r} is out of range: allowed [1e-09, inf) s")
         if on_output is not None and not callable(on_output):
             raise ConfigError(f"on_output = {on_output!r} must be a function of the Simulation, called after each sample, or None")
+        if self.on_batch is not None and not callable(self.on_batch):  # else a TypeError after the first batch of steps
+            raise ConfigError(f"on_batch = {self.on_batch!r} must be a function (sim, t_end), called after each batch of steps, or None")
         if outputs is not None and not all(callable(getattr(outputs, k, None)) for k in ("open", "on_output", "close")):
             raise ConfigError(f"outputs = {outputs!r} must be a warpmps.Recorder (or None)")
         interval = self.case.run.output_interval
