@@ -535,3 +535,14 @@ def test_batch_and_simulation_objects_of_the_wrong_kind_are_refused():
     with pytest.raises(ConfigError, match="on_batch = 5 must be a function"):  # was a TypeError after the first batch of steps
         lone.run(0.01)
     assert lone.steps == 0
+
+
+def test_changed_scene_and_case_descriptions_are_checked(tmp_path):
+    sim = warpmps.Simulation("dam_break_small", device="cpu")
+    path = tmp_path / "run.h5"
+    sim.write(path)
+    for value, words in (("bogus", "allowed 'stored' or 'file'"), ("stored", "built-in case 'dam_break_small', which stores no scene")):
+        with pytest.raises(ConfigError, match=words):  # both used to be accepted and ignored for a built-in case
+            warpmps.Simulation.restart(path, device="cpu", changed_scene=value)
+    with pytest.raises(ConfigError, match="description = 42 must be text"):
+        warpmps.register_case("described_test", _scene(), description=42)

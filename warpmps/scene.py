@@ -158,6 +158,8 @@ def register_case(name, scene, description=None, replace=False):
     sc = as_scene(scene)
     if not isinstance(name, str) or not name.isidentifier():
         raise ConfigError(f"name = {name!r}: a case name is a Python identifier (letters, digits, _)")
+    if description is not None and not isinstance(description, str):
+        raise ConfigError(f"description = {description!r} must be text (one line for `warpmps cases`) or None")
     if name in scenes.CASES and not replace and scenes.CASES[name] is not sc:
         raise ConfigError(f"case {name!r} exists already: pass replace=True to replace it")
     if sc.name != name or description is not None:
@@ -273,15 +275,18 @@ def scene_from_run_file(attrs, name, changed_scene=None) -> Scene | None:
     When the file at ``scene_path`` still exists and its text has changed since the run, this
     refuses unless ``changed_scene`` says which to use: ``"stored"`` (the source in the run file)
     or ``"file"`` (the edited file)."""
+    if changed_scene not in (None, "stored", "file"):
+        raise ConfigError(f"changed_scene = {changed_scene!r}: allowed 'stored' or 'file'")
     if "scene_source" not in attrs:
+        if changed_scene is not None:  # used to be ignored without a word
+            raise ConfigError(f"changed_scene = {changed_scene!r}: the run is of the built-in case {name!r}, which stores no scene "
+                              "source to choose from; leave it out")
         return None
     source = str(attrs["scene_source"])
     digest = str(attrs["scene_sha256"])
     path = str(attrs.get("scene_path", "<scene>"))
     if sha256_text(source) != digest:
         raise ConfigError(f"the run file's stored scene source does not match its hash {digest[:12]}...: the file is damaged")
-    if changed_scene not in (None, "stored", "file"):
-        raise ConfigError(f"changed_scene = {changed_scene!r}: allowed 'stored' or 'file'")
     if os.path.isfile(path):
         with open(path, encoding="utf-8") as f:
             now = f.read()
