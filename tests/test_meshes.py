@@ -189,6 +189,14 @@ def test_a_flipped_shell_beside_another_is_turned_and_a_cavity_is_kept(device):
         hollow.check_closed()
     assert hollow.volume() == pytest.approx(1.0 - 0.4**3, rel=RTOL)
     assert meshes.inside(hollow, [[0.5, 0.5, 0.5], [0.1, 0.1, 0.1]], device=device).tolist() == [False, True]
+    # two equal piers, one flipped: their signed volumes sum to 0, which was refused as "encloses no
+    # volume" before the shells were oriented; now the flipped one is turned: 2 x 0.001 m^3
+    c = box_mesh((0.5, 0, 0), (0.6, 0.1, 0.1))
+    twins = _merged(box_mesh((0, 0, 0), (0.1, 0.1, 0.1)), TriangleMesh(c.vertices, c.triangles[:, [0, 2, 1]]), name="twins")
+    assert twins.volume() == pytest.approx(0.0, abs=1e-15)
+    with pytest.warns(UserWarning, match="mesh 'twins': shell 1"):
+        twins.check_closed()
+    assert twins.volume() == pytest.approx(0.002, rel=RTOL)
 
 
 def test_winding_number_of_a_box():

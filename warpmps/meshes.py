@@ -224,11 +224,18 @@ class TriangleMesh:
         vol = self.volume()
         lo_b, hi_b = self.bounds()
         diag = float(np.linalg.norm(hi_b - lo_b))
-        if not abs(vol) > 1e-12 * diag**3:
+        shell = self._shells(inv.reshape(-1))
+        per_shell = np.bincount(shell, weights=self._tet_volumes())
+        # the shells' own volumes, not their signed sum: two equal shells, one facing inward, sum to 0
+        if not np.abs(per_shell).sum() > 1e-12 * diag**3:
             raise ValueError(f"mesh {self.name!r} is closed but encloses no volume (signed volume {vol:g} m^3)")
         if vol < 0.0:
             self.triangles = np.ascontiguousarray(t[:, [0, 2, 1]])
         self._orient_shells(inv.reshape(-1))
+        after = self.volume()
+        if not after > 1e-12 * diag**3:  # cavities as large as their solids
+            raise ValueError(f"mesh {self.name!r} is closed but encloses no volume once its shells are oriented "
+                             f"(signed volume {after:g} m^3)")
         return self
 
     def _shells(self, edge_of):
