@@ -121,7 +121,7 @@ def main(args) -> int:
         return _fail(_options(str(e)))
     print(f"warpmps: sweep of {args.case}: {len(members)} members ({args.seeds} seed{'s' if args.seeds != 1 else ''} x "
           f"{len(members) // max(1, len(sweep.seeds()))} grid points), {duration:g} s each, "
-          f"on {sweep.engine}{'' if sweep.batch == 1 else f', in batches of {sweep.batch} members'}, into {args.out}", file=sys.stderr)
+          f"on {sweep.engine}{_batch_text(sweep.batch)}, into {args.out}", file=sys.stderr)
     code = EXIT_OK
     from .. import runtime
 
@@ -180,6 +180,15 @@ def _options(msg):
         if msg.startswith(key + " ") or msg.startswith(key + ":"):
             return opt + msg[len(key):]
     return msg
+
+
+def _batch_text(batch):
+    """The banner's words for the batch size: none for one member at a time."""
+    if batch == 1:
+        return ""
+    if batch == "auto":  # sized on each worker's device when its members start
+        return ", in batches as large as each device's memory holds"
+    return f", in batches of {batch} members"
 
 
 def _int_option(flag, text):
