@@ -398,7 +398,6 @@ def test_mesh_files_and_mesh_helpers_refuse_bad_input(tmp_path):
     from warpmps.bodies import mesh_shape
     from warpmps.geometry import MeshSolid
 
-    pytest.importorskip("trimesh")
     ok = _usd_box(tmp_path / "ok.usda")
     assert meshes.load_mesh(ok).volume() == pytest.approx(1.0)
     # metersPerUnit = -1 used to mirror the box to [-1, 0]^3 without a word; upAxis X was read as Z
@@ -407,12 +406,12 @@ def test_mesh_files_and_mesh_helpers_refuse_bad_input(tmp_path):
             meshes.load_mesh(_usd_box(tmp_path / f"mpu_{mpu}.usda", meters_per_unit=mpu))
     with pytest.raises(ValueError, match="upAxis = 'X' is not a USD up axis: allowed 'Y' or 'Z'"):
         meshes.load_mesh(_usd_box(tmp_path / "x_up.usda", up_axis="X"))
-    # files that are not what their name says: KeyError 'x', reshape errors, pxr.Tf.ErrorException
-    for ext in (".ply", ".off", ".obj", ".usda"):
-        bad = tmp_path / f"garbage{ext}"
-        bad.write_text("this is not a mesh\n1 2\n")
-        with pytest.raises(ValueError, match=rf"cannot read mesh file .*garbage\{ext}'|has no triangles"):
-            meshes.load_mesh(bad)
+    # files that are not what their name says: pxr.Tf.ErrorException (a traceback from the CLI);
+    # with trimesh KeyError 'x', reshape errors ("not enough values to unpack")
+    bad = tmp_path / "garbage.usda"
+    bad.write_text("this is not a mesh\n1 2\n")
+    with pytest.raises(ValueError, match=r"cannot read mesh file .*garbage\.usda' as \.usda .*is not a valid usda layer"):
+        meshes.load_mesh(bad)
     meshes.write_stl(tmp_path / "b.stl", meshes.box_mesh((0, 0, 0), (1, 1, 1)))
     with pytest.raises(ValueError, match="prim_path = '/M' picks a prim of a USD file"):
         meshes.load_mesh(tmp_path / "b.stl", prim_path="/M")  # was ignored
@@ -443,6 +442,12 @@ def test_mesh_files_and_mesh_helpers_refuse_bad_input(tmp_path):
     # numpy's "Unable to allocate 59.8 GiB"
     with pytest.raises(ConfigError, match=r"the body mesh 'box' would not fit at d0 = 0.001 m: .*make the mesh \(200 x 200 x 200 m"):
         mesh_shape(meshes.box_mesh((0, 0, 0), (200, 200, 200)), 0.001, 500.0)
+    pytest.importorskip("trimesh")
+    for ext in (".ply", ".off", ".glb"):
+        bad = tmp_path / f"garbage{ext}"
+        bad.write_text("this is not a mesh\n1 2\n")
+        with pytest.raises(ValueError, match=rf"cannot read mesh file .*garbage\{ext}' as \{ext} \(not such a file, or a damaged one\)"):
+            meshes.load_mesh(bad)
 
 
 def test_a_scheduler_address_where_another_service_answers_is_refused(tmp_path, capsys):
@@ -478,7 +483,7 @@ def test_a_scheduler_address_where_another_service_answers_is_refused(tmp_path, 
     finally:
         srv.close()
     err = capsys.readouterr().err
-    assert rc == 2 and "is not a Dask scheduler" in err and "Traceback" not in err, err
+    assert rc == 2 and "did not complete Dask's handshake (not a Dask scheduler" in err and "Traceback" not in err, err
 
 
 def test_series_lookups_and_the_blocking_rule_refuse_what_is_not_there():
@@ -546,3 +551,19 @@ def test_changed_scene_and_case_descriptions_are_checked(tmp_path):
             warpmps.Simulation.restart(path, device="cpu", changed_scene=value)
     with pytest.raises(ConfigError, match="description = 42 must be text"):
         warpmps.register_case("described_test", _scene(), description=42)
+
+
+def test_scene_file_errors_point_at_the_file_they_are_in(tmp_path):
+    from warpmps.scene import load_scene_file
+
+    (tmp_path / "helper_bad.py").write_text("x = (\n")
+    scene = tmp_path / "scene.py"
+    scene.write_text(f"import sys\nsys.path.insert(0, {str(tmp_path)!r})\nimport helper_bad\n")
+    with pytest.raises(ConfigError, match=r"scene\.py failed while loading: SyntaxError in .*helper_bad\.py, line 1"):
+        load_scene_file(scene)  # the error is in the module it imports, not at the scene file's line 1
+
+
+def test_scene_names_and_defaults_that_are_fine_are_accepted():
+    # any file name without a folder or a leading dot (not only ASCII identifiers); None defaults as none
+    case = make_case(_scene(name="écoulement-v2.1", solver_defaults=None, run_defaults=None, param_defaults=None))
+    assert case.name == "écoulement-v2.1"

@@ -74,22 +74,23 @@ def _damage(path, how):
 
 
 @pytest.mark.parametrize("how, words", [
-    ("short particle_x", ["checkpoint/particle_x has the shape (5, 3)", "(", "damaged"]),
+    ("short particle_x", ["checkpoint/particle_x has the shape (5, 3), the case's particle_x (9117, 3)", "damaged"]),
     ("no particle_x", ["lacks particle_x", "damaged"]),
     ("no output_index", ["lacks attribute output_index"]),
     ("no series", ["lacks /series/time"]),
-    ("no bodies", ["lacks /bodies/position"]),
+    ("no bodies", ["the scene samples /bodies/position", "which the run file does not hold"]),
     ("nan time", ["clock is not finite", "time = [nan]"]),
     ("wide body_q", ["checkpoint/body_q has the shape (2, 7)", "(1, 7)"]),
 ])
 def test_restart_of_a_damaged_checkpoint_is_refused_before_any_restore(tmp_path, how, words):
     """A checkpoint with a dataset missing or of the wrong shape, or a NaN clock: refused with the
-    file, the dataset and 'damaged', not restored in part (floating_log at d0 = 0.05: a body, a
+    file and the dataset, not restored in part (floating_log at d0 = 0.05: a body, a
     9,117 particles, no step)."""
     sim = warpmps.Simulation("floating_log", device="cpu", d0=0.05, margin=0.1, side_margin=0.1, depth=0.4, trunk_length=0.4,
                              trunk_diameter=0.15)
     path = tmp_path / "run.h5"
     sim.write(path)
+    assert sim.model.capacity == 9117
     warpmps.Simulation.restart(path, device="cpu")  # the intact file restarts
     _damage(path, how)
     with pytest.raises(ValueError) as e:

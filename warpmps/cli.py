@@ -146,7 +146,7 @@ def _check_frames_of_run(run, frames_path, run_id=False):
     before run ids, takes any frames)."""
     import h5py
 
-    from .io.frames import frames_run_id
+    from .io.frames import CutShortError, frames_run_id
 
     if run_id is False:
         try:
@@ -159,6 +159,8 @@ def _check_frames_of_run(run, frames_path, run_id=False):
     run_id = run_id.decode() if isinstance(run_id, bytes) else str(run_id)
     try:
         frames_id = frames_run_id(frames_path)
+    except CutShortError as e:  # its message names the file
+        raise _UserError(str(e)) from None
     except (OSError, KeyError, ValueError) as e:
         raise _UserError(f"cannot read the frames file {frames_path}: {e} (a damaged or partly written file?)") from None
     if frames_id is None:

@@ -602,6 +602,8 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
         raise ImportError(f"loading {path.suffix} meshes ({str(path)!r}) needs trimesh: {_TRIMESH_HINT}") from exc
     try:
         tm = trimesh.load_mesh(str(path))
+    except (ImportError, OSError):  # a missing optional reader, a file that cannot be opened: as they are
+        raise
     except Exception as exc:  # trimesh's parsers raise KeyError, ValueError, ... on a file that is not what its name says
         raise ValueError(f"cannot read mesh file {str(path)!r} as {ext} (not such a file, or a damaged one): {type(exc).__name__}: {exc}") from None
     if isinstance(tm, trimesh.Scene):
@@ -624,7 +626,9 @@ def _load_usd(path, prim_path, name):
     try:
         stage = Usd.Stage.Open(str(path))
     except Exception as exc:  # pxr.Tf.ErrorException: a file USD cannot parse
-        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        # pxr's lines read "Error in 'pxrInternal...' at line N in file F : 'what'": keep the quoted what
+        said = [ln.rsplit(" : ", 1)[-1].strip().strip("'") for ln in str(exc).strip().splitlines() if ln.strip()]
+        first = said[0] if said else type(exc).__name__
         raise ValueError(f"cannot read mesh file {str(path)!r} as {path.suffix} (not a USD file, or a damaged one): {first}") from None
     if stage is None:
         raise ValueError(f"cannot open USD stage {str(path)!r}")

@@ -52,13 +52,18 @@ import dataclasses
 import hashlib
 import inspect
 import os
-import re
 import sys
 import types
 
 from .config import ConfigError
 
-_STEM = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+def _not_a_stem(name: str) -> bool:
+    """Whether ``name`` cannot be a file name in the output folder: a separator, NUL, a leading dot
+    (".", "..", hidden files) or blank."""
+    seps = {"/", "\\", os.sep} | ({os.altsep} if os.altsep else set())
+    return not name.strip() or name.startswith(".") or "\0" in name or any(c in name for c in seps)
 
 
 class Scene:
@@ -116,9 +121,9 @@ class Scene:
             raise ConfigError(f"scene {label!r}: Params must be frozen (@dataclass(frozen=True))")
         if type(self).build is Scene.build:
             raise ConfigError(f"scene {label!r} must implement build(builder, params, solver)")
-        if not _STEM.fullmatch(self.name):  # it names the run's files: CASE.h5, CASE.usdc
+        if _not_a_stem(self.name):  # it names the run's files: CASE.h5, CASE.usdc
             raise ConfigError(f"scene {label!r}: name = {self.name!r} names the output files, so it must be a file name without a folder "
-                              "(letters, digits, _, - and ., not starting with .)")
+                              "(no / or \\, not starting with .)")
         from .config import RunConfig, SolverConfig, field_types
 
         taken = {"SolverConfig": field_types(SolverConfig), "RunConfig": field_types(RunConfig)}
@@ -130,6 +135,7 @@ class Scene:
         for attr, keys in (("param_defaults", field_types(self.Params)), ("solver_defaults", taken["SolverConfig"]),
                            ("run_defaults", taken["RunConfig"])):
             given = getattr(self, attr)
+            given = {} if given is None else given  # make_case reads None as no defaults
             if not isinstance(given, dict):
                 raise ConfigError(f"scene {label!r}: {attr} = {given!r} must be a dict of settings by name")
             unknown = sorted(k for k in given if k not in keys)
@@ -207,7 +213,10 @@ def scene_from_source(source: str, path: str = "<scene>", sha256: str | None = N
             exec(compile(source, mod.__file__, "exec"), mod.__dict__)  # noqa: S102  (the user's own scene file)
         except SyntaxError as e:
             sys.modules.pop(mod_name, None)
-            raise ConfigError(f"scene file {path}: {type(e).__name__} at line {e.lineno}: {e.msg}") from e
+            if e.filename == mod.__file__:
+                raise ConfigError(f"scene file {path}: {type(e).__name__} at line {e.lineno}: {e.msg}") from e
+            raise ConfigError(f"scene file {path} failed while loading: {type(e).__name__} in {e.filename}, line {e.lineno}: "
+                              f"{e.msg}") from e
         except ConfigError:
             sys.modules.pop(mod_name, None)
             raise

@@ -105,9 +105,9 @@ class Simulation(StateClock):
 
     def __init__(self, case=scenes.DEFAULT_CASE, device=None, **overrides):
         if not isinstance(case, Case):
-            case = scenes.make_case(case, overrides)
+            case = scenes.make_case(case, overrides)  # case = None raises ConfigError naming the choices
         elif case.scene is None or not dataclasses.is_dataclass(case.scene):
-            raise ConfigError(f"case.scene = {case.scene!r} must be the scene's Params: build the Case with make_case")  # case = None raises ConfigError naming the choices
+            raise ConfigError(f"case.scene = {case.scene!r} must be the scene's Params: build the Case with make_case")
         elif overrides:
             raise ConfigError("pass overrides with a case name or a Scene, or build the Case with make_case")
         self.case = case

@@ -1035,8 +1035,9 @@ class Sweep:
                 raise ConfigError(f"scheduler = {self.scheduler!r}: cannot reach a Dask scheduler there ({e})") from None
             except Exception as e:  # something else answered: Dask's handshake reads its reply as a message header
                 # (an HTTP server's bytes became a 3 EiB allocation: MemoryError), or fails another way
-                raise ConfigError(f"scheduler = {self.scheduler!r}: the service at that address is not a Dask scheduler "
-                                  f"({type(e).__name__}: {str(e)[:200]})") from None
+                raise ConfigError(f"scheduler = {self.scheduler!r}: the service at that address did not complete Dask's handshake "
+                                  f"(not a Dask scheduler, or one of another Dask version or security setting; "
+                                  f"{type(e).__name__}: {str(e)[:200]})") from None
         n = self._local_workers()
         try:
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR)

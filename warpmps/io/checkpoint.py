@@ -118,11 +118,17 @@ def check_checkpoint(sim, f):
     missing += [f"attribute {name}" for name in ATTRS if name not in g.attrs]
     missing += [name for name in ("diagnostics",) if name not in g]
     missing += [f"/{name}" for name in ("series/time",) if name not in f]
-    missing += [f"/series/{name}" for name in sim.series_meta if name != "time" and f"series/{name}" not in f]
-    if m.body_count:
-        missing += [f"/bodies/{key}" for key in sim.bodies if f"bodies/{key}" not in f]
     if missing:
         raise damaged(f"the checkpoint lacks {', '.join(missing)}")
+    # what the scene samples as it is built now: a scene file edited since the run (changed_scene
+    # "file") may sample a series, or have a body, that the run never had
+    unsampled = [f"/series/{name}" for name in sim.series_meta if name != "time" and f"series/{name}" not in f]
+    if m.body_count:
+        unsampled += [f"/bodies/{key}" for key in sim.bodies if f"bodies/{key}" not in f]
+    if unsampled:
+        raise ValueError(f"{f.filename}: the scene samples {', '.join(unsampled)}, which the run file does not hold: the scene is not "
+                         "the one the run was made with (a scene file edited since? restart with changed_scene 'stored'), or the file "
+                         "is damaged")
     for name, arr in arrays:
         if name not in g:
             continue
@@ -132,7 +138,8 @@ def check_checkpoint(sim, f):
         else:
             ok = have == want
         if not ok:
-            raise damaged(f"checkpoint/{name} has the shape {have}, the case's {name} {want}")
+            raise damaged(f"checkpoint/{name} has the shape {have}, the case's {name} {want} (or the scene is not the one the run "
+                          "was made with)")
     clock = {name: g[name][...] for name in ("time", "step", "dt", "particle_count")}
     if not (np.all(np.isfinite(clock["time"])) and np.all(np.isfinite(clock["dt"]))):
         raise damaged(f"its clock is not finite (time = {clock['time'].tolist()} s, dt = {clock['dt'].tolist()} s)")

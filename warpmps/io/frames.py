@@ -21,7 +21,6 @@ it: the frames flushed before open with :func:`read_frames`.
 
 from __future__ import annotations
 
-import errno
 import json
 import os
 
@@ -268,8 +267,8 @@ def check_whole(path):
     base = int.from_bytes(head[12:12 + o], "little")
     end = int.from_bytes(head[12 + 2 * o:12 + 3 * o], "little")
     if base + end > size:
-        raise CutShortError(errno.EIO, f"{path} is cut short: {size} bytes, where its HDF5 superblock records {base + end} "
-                                       "(a copy or transfer that did not finish?); it cannot be read")
+        raise CutShortError(f"{path} is cut short: {size} bytes, where its HDF5 superblock records {base + end} "
+                            "(a copy or transfer that did not finish?); it cannot be read")
 
 
 def _open_swmr(path):
