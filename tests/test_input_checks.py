@@ -567,3 +567,58 @@ def test_scene_names_and_defaults_that_are_fine_are_accepted():
     # any file name without a folder or a leading dot (not only ASCII identifiers); None defaults as none
     case = make_case(_scene(name="écoulement-v2.1", solver_defaults=None, run_defaults=None, param_defaults=None))
     assert case.name == "écoulement-v2.1"
+
+
+def test_sweep_plans_run_and_record_arguments_are_bounded(tmp_path):
+    from warpmps import stability
+    from warpmps.ensemble.sweep import MAX_MEMBERS, plan
+    from warpmps.recorder import MAX_FRAME_STEP, Recorder, frame_step
+
+    with pytest.raises(ConfigError, match=r"seeds = 100000000 is out of range: allowed 1..100,000"):
+        plan("bridge_small", seeds=100_000_000)  # used to hang in planning, 4 GB deep
+    with pytest.raises(ConfigError, match=r"would have 200,000 members \(100,000 seeds x 2 grid points\)"):
+        plan("bridge_small", seeds=MAX_MEMBERS, grid={"deck_clearance": [1.7, 2.1]})
+    with pytest.raises(ConfigError, match="seed0 = 5: case 'dam_break_small' has no 'seed' parameter"):
+        plan("dam_break_small", seed0=5)  # wrote seed -1 into sweep.csv
+    with pytest.raises(ConfigError, match=rf"allowed 400 / k for k = 1..{MAX_FRAME_STEP}"):
+        frame_step(0.0025, 1e-17)  # k = 4e19 did not fit the run file's int64 (an h5py TypeError after the build)
+    assert frame_step(0.0025, 400.0 / MAX_FRAME_STEP)[1] == MAX_FRAME_STEP
+    for kw, words in ((dict(usd_kinds=5), "usd_kinds = 5: give particle kind names"), (dict(name=".."), "name = '..': a file stem")):
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            Recorder(str(tmp_path / "out"), **kw)
+    assert Recorder(str(tmp_path / "out"), usd_fields=None).usd_fields == ()  # None: no fields (was a TypeError)
+
+    sim = warpmps.Simulation("dam_break_small", device="cpu")
+    (tmp_path / "a_folder").mkdir()
+    for call, words in (
+        (lambda: sim.write(tmp_path / "run.frames.h5"), "is a frames file's name"),  # silently replaced a run's frames file
+        (lambda: sim.write(tmp_path / "run.h5", "yes"), "checkpoint = 'yes' must be True or False"),
+        (lambda: sim.write(tmp_path / "run.h5", True, 5), "status = 5: allowed None or 'running'"),
+        (lambda: sim.write(5), "path = 5: give the run file's path"),
+        (lambda: sim.write(tmp_path / "a_folder"), "is a folder"),
+        (lambda: warpmps.Simulation.restart(5), "path = 5: give the run file's path"),  # an h5py TypeError
+        (lambda: warpmps.Simulation.restart(tmp_path / "a_folder"), "is a folder"),  # IsADirectoryError
+    ):
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            call()
+    assert not (tmp_path / "run.h5").exists() and not (tmp_path / "run.frames.h5").exists()
+
+    # a bad device was recorded as a stability case's outcome; names that name nothing ran nothing
+    for kw, words in ((dict(device="gpu"), "device = 'gpu' is not available here"), (dict(names=["nope"]), "'nope' is not a stability case"),
+                      (dict(names="nope"), "names = 'nope': give a list"), (dict(names=[]), "names = []"),
+                      (dict(quick="no"), "quick = 'no' must be True or False")):
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            stability.run_all(out=str(tmp_path / "stab"), **kw)
+    assert not (tmp_path / "stab").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--changed-scene", "file"], "--changed-scene file needs --restart"),  # was ignored
+    (["--usd-fields", ","], "--usd-fields = ',' names no field"),  # was taken as none (--usd-kinds , is refused)
+    (["--usd-color", "none", "--usd-color-range", "0,1"], "--usd-color-range with --usd-color none"),  # the range was dropped
+])
+def test_run_options_that_would_be_ignored_are_refused(tmp_path, capsys, args, words):
+    out = tmp_path / "out"
+    assert cli_main(["run", "dam_break_small", "--device", "cpu", "--quiet", "--duration", "0.01", "--out", str(out)] + args) == 2
+    assert words in capsys.readouterr().err
+    assert not out.exists()

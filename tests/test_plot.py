@@ -175,8 +175,9 @@ def empty_frames_file(path):
         (dict(time=1.0), ["time", "range", "0 to 0.04 s"]),
         (dict(time=-0.01), ["time", "range", "0 to 0.04 s"]),
         (dict(time=float("nan")), ["time", "0 to 0.04 s"]),
-        (dict(size=(0, 600)), ["size", "> 0"]),
-        (dict(size=(1200, -1)), ["size", "> 0"]),
+        (dict(size=(0, 600)), ["size", "in 1..16384"]),
+        (dict(size=(1200, -1)), ["size", "in 1..16384"]),
+        (dict(size=(70000, 100)), ["size", "in 1..16384"]),  # Pillow's OverflowError after every frame was drawn
         (dict(size=(1200,)), ["size", "(width, height)"]),
         (dict(size=(12.5, 600)), ["size", "whole numbers"]),
         (dict(dpi=0), ["dpi", "[10, 10000]"]),
@@ -198,7 +199,8 @@ def test_plot_frame_bad_input(frames, kwargs, words):
         (dict(color="speeds"), ["color", "'speed'", "'pressure'", "'none'"]),
         (dict(fps=0), ["fps", "> 0"]),
         (dict(fps=float("inf")), ["fps", "> 0"]),
-        (dict(size=(-5, 5)), ["size", "> 0"]),
+        (dict(size=(-5, 5)), ["size", "in 1..16384"]),
+        (dict(fps=0.001), ["fps = 0.001", "at most 655.35 s", ".mp4"]),  # a GIF frame's 16-bit delay (Pillow's OverflowError)
         (dict(out="run.avi"), ["out", ".gif", ".mp4"]),
     ],
 )

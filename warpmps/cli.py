@@ -443,6 +443,12 @@ def run_command(args):
         if args.d0 is not None:
             overrides["d0"] = str(args.d0)
         saved = {}
+        if args.changed_scene is not None and args.restart is None:  # it chooses between a restart's scene sources
+            raise ConfigError(f"--changed-scene {args.changed_scene} needs --restart: it says which scene a restarted run continues with")
+        if args.usd_fields.strip() not in ("none", "") and not any(k.strip() for k in args.usd_fields.split(",")):
+            raise ConfigError(f"--usd-fields = {args.usd_fields!r} names no field: give pressure, number_density, or none")
+        if args.usd_color == "none" and args.usd_color_range is not None:
+            raise ConfigError("--usd-color-range with --usd-color none: the stage colours nothing, so the range would be dropped")
         if args.restart is not None:
             if not os.path.exists(args.restart):
                 raise ConfigError(f"--restart = {args.restart!r} does not exist")

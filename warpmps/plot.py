@@ -79,13 +79,15 @@ def _check_color(color):
     return color
 
 
+MAX_PIXELS = 16384  # width or height (px): matplotlib's Agg canvas and a GIF's 16-bit sizes hold it
+GIF_MIN_FPS = 100.0 / 65535.0  # a GIF frame's delay is a 16-bit count of centiseconds: at most 655.35 s
 DPI_RANGE = (10.0, 1.0e4)  # dots per inch matplotlib draws with (see _check_size)
 
 
 def _check_size(size, dpi):
     ok = isinstance(size, (tuple, list)) and len(size) == 2 and all(isinstance(v, Integral) and not isinstance(v, bool) for v in size)
-    if not ok or min(size) <= 0:
-        raise ValueError(f"size = {size!r}: allowed (width, height), two whole numbers of pixels > 0")
+    if not ok or min(size) <= 0 or max(size) > MAX_PIXELS:  # Pillow's GIF header holds 16 bits; 1e5 x 1e5 would be tens of GB
+        raise ValueError(f"size = {size!r}: allowed (width, height), two whole numbers of pixels in 1..{MAX_PIXELS}")
     # below about 10 dpi matplotlib's fonts fail (FreeType's "invalid ppem"); above 1e4 its renderer
     # runs out of memory or cells (1e5: bad_alloc, 1e30: "Exceeded cell block limit")
     if isinstance(dpi, bool) or not isinstance(dpi, Real) or not (math.isfinite(dpi) and DPI_RANGE[0] <= dpi <= DPI_RANGE[1]):
@@ -356,6 +358,11 @@ def animate(frames_path, out=None, color="speed", fps=None, size=(1200, 600), dp
             steps = np.diff(times)
             steps = steps[steps > 0]
             fps = 1.0 / float(np.median(steps)) if len(steps) else 1.0
+            if path.lower().endswith(".gif"):
+                fps = max(fps, GIF_MIN_FPS)  # frames far apart in time: each shown as long as a GIF can
+        elif path.lower().endswith(".gif") and fps < GIF_MIN_FPS:  # Pillow failed after drawing every frame
+            raise ValueError(f"fps = {fps!r}: a GIF frame lasts at most 655.35 s (a 16-bit count of 1/100 s): allowed fps >= "
+                             f"{GIF_MIN_FPS:.4g} for a .gif (or write .mp4)")
         # a first pass: the limits and colour range of the whole run
         lo, hi, pad, values = None, None, 0.0, []
         for k in range(len(times)):

@@ -134,6 +134,10 @@ def run_files(stem):
     return [stem + ".h5", stem + ".usdc", stem + ".usd_frames", stem + ".frames.h5"]
 
 
+MAX_FRAME_STEP = 2**31 - 1
+"""The most output intervals between two frames (frame_step's k)."""
+
+
 def frame_step(output_interval, fps=None):
     """(frames per second, samples per frame): every k-th sample is a frame, k >= 1 an integer."""
     if fps is None:
@@ -144,6 +148,9 @@ def frame_step(output_interval, fps=None):
     if not (_is_real(fps) and math.isfinite(fps) and fps > 0):
         raise ConfigError(f"fps = {fps!r} must be > 0")
     k = 1.0 / (fps * output_interval)
+    if k > MAX_FRAME_STEP:  # a frame every 4e19 samples did not fit the run file's int64 attribute
+        raise ConfigError(f"fps = {fps:g}: a frame every {k:.3g} output intervals; allowed {1.0 / output_interval:g} / k for k = 1.."
+                          f"{MAX_FRAME_STEP} (at least {1.0 / (MAX_FRAME_STEP * output_interval):.3g} frames per second)")
     if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
         raise ConfigError(f"fps = {fps:g}: a frame must be a whole number of output intervals ({output_interval:g} s); allowed: "
                           f"{1.0 / output_interval:g} / k for k = 1, 2, 3, ...")
@@ -199,6 +206,11 @@ class Recorder:
         for key, flag in (("usd", usd), ("frames", frames)):
             if not _is_bool(flag):
                 raise ConfigError(f"{key} = {flag!r} must be True or False")
+        usd_fields = () if usd_fields is None else usd_fields  # None: no fields
+        for key, given, what in (("usd_kinds", usd_kinds, "particle kind names such as 'fluid'"),
+                                 ("usd_fields", usd_fields, "field names (pressure, number_density), or () for none")):
+            if not isinstance(given, str) and not isinstance(given, (tuple, list)):
+                raise ConfigError(f"{key} = {given!r}: give {what}")
         usd_kinds = (usd_kinds,) if isinstance(usd_kinds, str) else tuple(usd_kinds)
         usd_fields = (usd_fields,) if isinstance(usd_fields, str) else tuple(usd_fields)
         check_options(usd_kinds, usd_fields, "usd_kinds", "usd_fields", usd_color, usd_color_range, "usd_color")
@@ -209,8 +221,8 @@ class Recorder:
             raise ConfigError(f"fps = {fps!r} must be a number > 0")
         fps = None if fps is None else float(fps)
         checkpoint_interval = None if checkpoint_interval is None else float(checkpoint_interval)
-        if name is not None and (not isinstance(name, str) or not name or os.sep in name):
-            raise ConfigError(f"name = {name!r}: a file stem without a folder")
+        if name is not None and (not isinstance(name, str) or not name.strip() or os.sep in name or "/" in name or name.startswith(".")):
+            raise ConfigError(f"name = {name!r}: a file stem without a folder (not starting with .)")
         if not isinstance(out, (str, os.PathLike)) or not os.fspath(out):
             raise ConfigError(f"out = {out!r}: give the output folder (a path)")
         self.out = os.fspath(out)

@@ -93,6 +93,21 @@ def resolve_device(device):
     return wp.get_device(name)
 
 
+
+RUN_STATUSES = ("running", "completed", "interrupted")
+"""What ``Simulation.write(status=...)`` may record (a stopped run is recorded as "stopped")."""
+
+
+def _check_run_path(path):
+    """A run file's path: text or a PathLike, not a frames file (its name ends in .frames.h5)."""
+    import os
+
+    if not isinstance(path, (str, os.PathLike)) or not os.fspath(path):
+        raise ConfigError(f"path = {path!r}: give the run file's path (CASE.h5)")
+    if os.fspath(path).endswith(".frames.h5"):
+        raise ConfigError(f"path = {os.fspath(path)!r} is a frames file's name: give the run file's (CASE.h5)")
+
+
 class Simulation(StateClock):
     """A running case on one device.
 
@@ -374,10 +389,15 @@ class Simulation(StateClock):
         """A Simulation continued from the checkpoint in the run file ``path``. A scene from a
         file is rebuilt from the source stored in the run file; if that file has changed since,
         ``changed_scene`` must say which to use, ``"stored"`` or ``"file"``."""
+        import os
+
         import h5py
 
         from .io.checkpoint import case_from_file, read_checkpoint
 
+        _check_run_path(path)
+        if not os.path.isfile(path):
+            raise ConfigError(f"path = {os.fspath(path)!r} is {'a folder' if os.path.isdir(path) else 'not there'}: give a run file (CASE.h5)")
         with h5py.File(path, "r") as f:
             if "checkpoint" not in f:
                 raise ValueError(f"{path} holds no checkpoint (write one with write(path, checkpoint=True))")
@@ -394,6 +414,13 @@ class Simulation(StateClock):
 
         from .io.hdf5 import write_run
 
+        _check_run_path(path)
+        if not isinstance(checkpoint, (bool, np.bool_)):
+            raise ConfigError(f"checkpoint = {checkpoint!r} must be True or False")
+        if status is not None and status not in RUN_STATUSES:
+            raise ConfigError(f"status = {status!r}: allowed None or {', '.join(map(repr, RUN_STATUSES))}")
+        if os.path.isdir(path):
+            raise ConfigError(f"path = {os.fspath(path)!r} is a folder: give the run file's path (CASE.h5)")
         parent = os.path.dirname(os.fspath(path))
         if parent:
             os.makedirs(parent, exist_ok=True)

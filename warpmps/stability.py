@@ -415,8 +415,17 @@ CASES = [
 """(name, what it is, expected outcome, runner(result, device, quick))."""
 
 
+def _check_run_args(device, quick):
+    from .simulation import resolve_device
+
+    if not isinstance(quick, bool):
+        raise ConfigError(f"quick = {quick!r} must be True or False")
+    resolve_device(device)  # ConfigError naming the devices there are
+
+
 def run_case(name, device=None, quick=False):
     """Run one stability case by name; returns its :class:`Result`."""
+    _check_run_args(device, quick)
     for nm, desc, expected, fn in CASES:
         if nm == name:
             res = Result(nm, desc, expected)
@@ -431,6 +440,17 @@ def run_all(device=None, out=None, quick=False, names=None):
     from . import runtime
 
     runtime.init()
+    _check_run_args(device, quick)  # once, before any case: a case's runner would record the error as its outcome
+    known = [c[0] for c in CASES]
+    if names is not None:
+        if isinstance(names, (str, bytes)) or not hasattr(names, "__iter__"):
+            raise ConfigError(f"names = {names!r}: give a list of stability case names (None: all)")
+        names = list(names)
+        if not names:
+            raise ConfigError("names = []: give at least one stability case, or None for all")
+        for nm in names:
+            if nm not in known:
+                raise ConfigError(f"names: {nm!r} is not a stability case; allowed: {', '.join(known)}")
     rows = []
     for nm, _, _, _ in CASES:
         if names is not None and nm not in names:

@@ -215,10 +215,14 @@ def _task_case(case):
     return case
 
 
+MAX_MEMBERS = 100_000
+"""The most members a sweep plans (seeds x grid points): each is validated when planned."""
+
+
 def _seed_list(seeds, seed0):
     if _is_int(seeds):
-        if seeds < 1:
-            raise ConfigError(f"seeds = {seeds!r} must be a number of seeds >= 1 or a list of seeds")
+        if not 1 <= seeds <= MAX_MEMBERS:  # 1e8 seeds used to hang in planning, gigabytes deep
+            raise ConfigError(f"seeds = {seeds!r} is out of range: allowed 1..{MAX_MEMBERS:,} seeds (or a list of seeds)")
         if not _is_int(seed0) or seed0 < 0:
             raise ConfigError(f"seed0 = {seed0!r} must be an integer >= 0 (the first seed)")
         return [int(seed0) + k for k in range(int(seeds))], False
@@ -293,11 +297,17 @@ def plan(case, seeds=1, grid=None, seed0=0):
             seen.append(v)
         values[name] = vals
     seed_list, explicit = _seed_list(seeds, seed0)
+    total = len(seed_list) * math.prod(len(v) for v in values.values())
+    if total > MAX_MEMBERS:
+        raise ConfigError(f"the sweep would have {total:,} members ({len(seed_list):,} seeds x "
+                          f"{' x '.join(str(len(v)) for v in values.values()) or '1'} grid points): allowed at most {MAX_MEMBERS:,}")
     has_seed = "seed" in keys["scene"]
     if not has_seed:
         if explicit or len(seed_list) > 1:
             raise ConfigError(f"seeds = {seeds!r}: case {sc.name!r} has no 'seed' parameter, so every seed would give the same run: "
                               "allowed seeds = 1")
+        if seed0 != 0:
+            raise ConfigError(f"seed0 = {seed0!r}: case {sc.name!r} has no 'seed' parameter; leave seed0 out")
         seed_list = [None]
     names = list(values)
     members = []
