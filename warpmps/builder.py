@@ -11,7 +11,7 @@ import numpy as np
 import warp as wp
 
 from . import ops
-from .config import ConfigError
+from .config import ConfigError, check_range, check_vector
 from .memory import check_device, check_lattice, lattice_dims
 from .model import KIND_NAMES, Model
 from .state import State
@@ -32,8 +32,6 @@ class SceneBuilder:
     """
 
     def __init__(self, d0: float, rho0: float = 1000.0, device="cpu"):
-        from .config import check_range
-
         check_range("d0", d0, 0.0, None, lo_open=True)
         check_range("rho0", rho0, 0.0, None, lo_open=True)
         self.d0 = float(d0)
@@ -290,8 +288,6 @@ class SceneBuilder:
         Filled after the solids, in the order added; a cell already filled is not filled twice."""
         if self._built:
             raise ValueError("add_fluid after build_solids: add every fluid region before the solids are filled")
-        from .config import check_range, check_vector
-
         if not hasattr(region, "inside") or not hasattr(region, "bounds"):
             raise ValueError(f"region = {region!r} must be a warpmps.geometry shape (bounds() and inside(points, device))")
         if kind not in ("fluid", "inflow"):
@@ -311,8 +307,6 @@ class SceneBuilder:
         self._built = True
         if not self._solids and not self._fluids:
             return
-        from .config import check_vector
-
         d = self.d0
         origin = check_vector("origin", self.origin, note="the lattice of add_solid and add_fluid")
         boxes = [s[0].bounds() for s in self._solids]
@@ -386,8 +380,6 @@ class SceneBuilder:
     def remove_fluid_near(self, points, distance):
         """Delete water particles closer than ``distance`` (m) to any of ``points`` [M, 3] (m), e.g.
         the water a body placed in a block displaces. Returns the number removed."""
-        from .config import check_range
-
         check_range("distance", distance, 0.0, None, lo_open=True)
         cell = float(distance)
         try:

@@ -625,9 +625,7 @@ class SolidForce(Diagnostic):
             if not 0 <= lo < hi:
                 raise ValueError(f"SolidForce: solid ids ({lo}, {hi}): allowed 0 <= id_lo < id_hi (an empty range is no solid)")
             solid, label = (lo, hi), f"{lo}_{hi}"
-        ref = np.asarray(moment_about, np.float64)
-        if ref.shape != (3,) or not np.all(np.isfinite(ref)):
-            raise ValueError(f"SolidForce: moment_about = {moment_about!r} must be three finite numbers (m)")
+        ref = check_vector("SolidForce moment_about", moment_about)
         if not math.isfinite(float(slope_angle)):
             raise ValueError(f"SolidForce: slope_angle = {slope_angle!r} must be finite (rad)")
         if name is not None:

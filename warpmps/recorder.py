@@ -32,6 +32,7 @@ import uuid
 from concurrent.futures import ThreadPoolExecutor
 
 from .config import ConfigError
+from .scene import _not_a_stem
 
 LOCK_NAME = ".warpmps.lock"
 
@@ -209,7 +210,7 @@ class Recorder:
         usd_fields = () if usd_fields is None else usd_fields  # None: no fields
         for key, given, what in (("usd_kinds", usd_kinds, "particle kind names such as 'fluid'"),
                                  ("usd_fields", usd_fields, "field names (pressure, number_density), or () for none")):
-            if not isinstance(given, str) and not isinstance(given, (tuple, list)):
+            if not isinstance(given, (str, tuple, list)):
                 raise ConfigError(f"{key} = {given!r}: give {what}")
         usd_kinds = (usd_kinds,) if isinstance(usd_kinds, str) else tuple(usd_kinds)
         usd_fields = (usd_fields,) if isinstance(usd_fields, str) else tuple(usd_fields)
@@ -221,7 +222,7 @@ class Recorder:
             raise ConfigError(f"fps = {fps!r} must be a number > 0")
         fps = None if fps is None else float(fps)
         checkpoint_interval = None if checkpoint_interval is None else float(checkpoint_interval)
-        if name is not None and (not isinstance(name, str) or not name.strip() or os.sep in name or "/" in name or name.startswith(".")):
+        if name is not None and (not isinstance(name, str) or _not_a_stem(name)):
             raise ConfigError(f"name = {name!r}: a file stem without a folder (not starting with .)")
         if not isinstance(out, (str, os.PathLike)) or not os.fspath(out):
             raise ConfigError(f"out = {out!r}: give the output folder (a path)")

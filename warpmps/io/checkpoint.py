@@ -114,10 +114,9 @@ def check_checkpoint(sim, f):
                          "restart with the configuration stored in the file")
     arrays = [(name, getattr(m, name)) for name in PARTICLE_MODEL] + [(name, getattr(s, name)) for name in PARTICLE_STATE + CLOCK + BODY_STATE]
     missing = [name for name, _ in arrays if name not in g and name not in OPTIONAL]
-    missing += [name for name in ("speed_max",) if name not in g]
+    missing += [name for name in ("speed_max", "diagnostics") if name not in g]
     missing += [f"attribute {name}" for name in ATTRS if name not in g.attrs]
-    missing += [name for name in ("diagnostics",) if name not in g]
-    missing += [f"/{name}" for name in ("series/time",) if name not in f]
+    missing += [] if "series/time" in f else ["/series/time"]
     if missing:
         raise damaged(f"the checkpoint lacks {', '.join(missing)}")
     # what the scene samples as it is built now: a scene file edited since the run (changed_scene
