@@ -146,6 +146,10 @@ def test_stage_info_older_layout(tmp_path):
         (dict(render="x_#.png", frames="0:2:0"), ["frames", "STEP"]),
         (dict(render="x_#.png", frames="a:b"), ["frames", "A:B"]),
         (dict(render="x.png", frames="0:2"), ["render", "'#'", "{frame}"]),
+        (dict(render="x_{frame:zz}.png", frames="0:2"), ["render", "'{frame:zz}'", "not an integer format"]),
+        (dict(render="x_{frame:s}.png", frame=1), ["render", "'{frame:s}'", "not an integer format"]),
+        (dict(render="x.png", frame=1, blender=""), ["blender = ''", "WARPMPS_BLENDER", "PATH"]),
+        (dict(render="x.png", frame=1, blender="  "), ["blender = '  '"]),
         (dict(render="x.png", frame=1, frames="0:2"), ["frame and frames"]),
         (dict(frame=1), ["render"]),
         (dict(render="x.jpg"), ["render", ".png"]),
@@ -191,6 +195,8 @@ def test_find_blender(tmp_path, monkeypatch, no_blender):
     assert blender.find_blender(str(exe)) == [str(exe), "-b", "--python-exit-code", "1", "--python", blender.SCRIPT, "--"]
     assert blender.find_blender(str(py)) == [str(py), blender.SCRIPT]
     assert blender.find_blender(str(tmp_path / "missing")) is None
+    with pytest.raises(ValueError, match="blender = ''"):  # empty (an unset shell variable): refused, not read as "not given"
+        blender.find_blender("")
     monkeypatch.setenv(blender.ENV_VAR, str(py))
     assert blender.find_blender() == [str(py), blender.SCRIPT]
     monkeypatch.delenv(blender.ENV_VAR)

@@ -71,8 +71,12 @@ def _resolve(exe):
 
 
 def _locate(explicit=None):
-    """(exe or None, what was tried)."""
-    if explicit is not None and str(explicit) != "":
+    """(exe or None, what was tried). An empty explicit path (e.g. ``--blender "$UNSET"``) is
+    refused, not read as "not given": it would silently pick another Blender."""
+    if explicit is not None:
+        if not isinstance(explicit, (str, os.PathLike)) or os.fspath(explicit).strip() == "":
+            raise ValueError(f"blender = {explicit!r}: must be the path of a Blender executable (or a Python with bpy); "
+                             f"leave it out to use ${ENV_VAR}, else `blender` on PATH")
         return _resolve(explicit), f"blender={os.fspath(explicit)!r} does not exist"
     env = os.environ.get(ENV_VAR, "")
     if env:
@@ -198,6 +202,17 @@ def has_frame_placeholder(path):
     return "#" in path or re.search(r"\{frame(:[^}]*)?\}", path) is not None
 
 
+def check_frame_fields(name, path):
+    """Refuses a ``{frame:SPEC}`` in path whose SPEC does not format an integer frame number (e.g.
+    ``{frame:zz}``), before Blender starts: the render would fail only after loading the stage."""
+    for spec in re.findall(r"\{frame:([^}]*)\}", os.fspath(path)):
+        try:
+            format(1, spec)
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"{name} = {os.fspath(path)!r}: '{{frame:{spec}}}' is not an integer format ({e}); "
+                             "use e.g. '{frame}', '{frame:04d}' or a run of '#'") from None
+
+
 def _check_hide(hide, parts):
     """-> the names to hide ([] for none). An unknown name is refused, listing the known parts; the
     default (wall_y_min) is dropped quietly from a stage that has no such part."""
@@ -272,6 +287,7 @@ def open_in_blender(usd_path, render=None, frame=None, frames=None, view="obliqu
     hidden = _check_hide(hide, info["boundary_parts"])
     if render is not None:
         render = _output_path("render", render, ".png")
+        check_frame_fields("render", os.path.basename(render))
         if frame_range is not None and not has_frame_placeholder(os.path.basename(render)):
             raise ValueError(f"render = {render!r}: frames needs a '#' or '{{frame}}' in the file name")
     if save is not None:
@@ -279,7 +295,7 @@ def open_in_blender(usd_path, render=None, frame=None, frames=None, view="obliqu
     if render is None and save is None:
         save = os.path.splitext(stage)[0] + ".blend"
 
-    exe, tried = _locate(blender)
+    exe, tried = _locate(blender)  # an empty blender= is refused here, before Blender is looked for
     if exe is None:
         raise RuntimeError(f"no Blender found ({tried}); warpmps blender {INSTALL_HINT}")
     for path in (render, save):

@@ -602,12 +602,21 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
         raise ImportError(f"loading {path.suffix} meshes ({str(path)!r}) needs trimesh: {_TRIMESH_HINT}") from exc
     try:
         tm = trimesh.load_mesh(str(path))
-    except (ImportError, OSError):  # a missing optional reader, a file that cannot be opened: as they are
+    except ImportError as exc:
+        if getattr(exc, "name", None) == "charset_normalizer":  # trimesh guesses the encoding of text that is not UTF-8 with it
+            raise ValueError(f"cannot read mesh file {str(path)!r} as {ext}: it is neither a binary mesh of that format nor "
+                             "UTF-8 text (a file of another kind, or a damaged one; for text in another encoding, trimesh "
+                             "needs the optional `pip install charset-normalizer`)") from None
+        raise  # another missing optional reader: as it is
+    except OSError:  # a file that cannot be opened: as it is
         raise
     except Exception as exc:  # trimesh's parsers raise KeyError, ValueError, ... on a file that is not what its name says
         raise ValueError(f"cannot read mesh file {str(path)!r} as {ext} (not such a file, or a damaged one): {type(exc).__name__}: {exc}") from None
     if isinstance(tm, trimesh.Scene):
         tm = tm.to_mesh() if hasattr(tm, "to_mesh") else tm.dump(concatenate=True)
+    if len(getattr(tm, "faces", ())) == 0:  # trimesh reads a text file that is no mesh (.obj, ASCII .stl) as an empty one
+        raise ValueError(f"cannot read mesh file {str(path)!r} as {ext}: it holds no triangles (not such a file, an empty one, "
+                         "or a damaged one)")
     v = np.asarray(tm.vertices, dtype=np.float64)
     if ext == ".glb":  # glTF 2.0: +Y up
         v = _y_up_to_z_up(v)
