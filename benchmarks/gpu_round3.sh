@@ -7,7 +7,7 @@
 #   PHASE=ens   issue 21: members one after another against worker processes on one GPU
 #   PHASE=batch issue 21: MEMBERS (32) members of CASE (bridge) batched against ALONE (1) of them alone (run first), DURATION (10) s;
 #               the batch stops after BATCH_WALL (400) s and records how far it got
-#   PHASE=sweep issue 21: the worked sweep, SEEDS (16) seeds at each of CLEARANCES (1.5,1.7,1.9), batched (--batch auto)
+#   PHASE=sweep issue 21: the worked sweep, SEEDS (16) seeds at each of CLEARANCES (1.6,1.7,1.9; above the depth 1.5), batched (--batch auto)
 #   PHASE=raft  issue 22: 2,000 logs against 28 big ones, one address a body (R = 1) against the partial sums
 #   PHASE=peer  issue 22: PySPH's OpenCL backend against warpmps at the block's sizes (carry .peer too)
 # PHASE may list several phases (run in that order, each appending to $OUT/runs.txt).
@@ -64,7 +64,7 @@ case $phase in
     echo "batch rc=$?" >> "$OUT/runs.txt"
     ;;
   sweep)
-    timeout ${T_SWEEP:-580} python3 -m warpmps sweep bridge --seeds ${SEEDS:-16} --set deck_clearance=${CLEARANCES:-1.5,1.7,1.9} --set jitter_yaw=10 \
+    timeout ${T_SWEEP:-580} python3 -m warpmps sweep bridge --seeds ${SEEDS:-16} --set deck_clearance=${CLEARANCES:-1.6,1.7,1.9} --set jitter_yaw=10 \
       --duration ${DURATION:-10} --out "$OUT/sweep" --device cuda --scheduler serial --batch auto --plot > "$OUT/sweep.log" 2>&1
     echo "sweep rc=$?" >> "$OUT/runs.txt"
     ;;

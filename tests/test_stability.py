@@ -63,3 +63,19 @@ def test_files_written(rows):
     assert list(table[0].keys())[:8] == ["name", "outcome", "expected", "as_expected", "max_speed", "mass_drift", "energy_drift", "nonfinite"]
     md = (out / "stability.md").read_text()
     assert md.count("\n| ") == len(result) + 1 and "| name | outcome |" in md
+
+
+def test_splash_note_when_every_water_particle_escaped(monkeypatch):
+    """With every lone particle escaped and removed (on_escape = "remove", e.g. with the wall
+    correction off), the splash case's note said nothing of it and raised on z.min() of no
+    particles; now it says none is left."""
+    import numpy as np
+
+    class NoWater:
+        def positions(self, kind):
+            return np.zeros((0, 3))
+
+    monkeypatch.setattr(stability, "_run_scene", lambda res, *a, **k: NoWater())
+    res = stability.Result("splash_particles", "", "stable or stopped")
+    stability._splash(res, "cpu", True)
+    assert res.note == "no water particle left (all escaped and were removed)"

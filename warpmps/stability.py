@@ -341,7 +341,10 @@ def _splash(res, device, quick):
     cfg = SolverConfig(sound_speed=30.0)
     sim = _run_scene(res, "splash_particles", d, fill, cfg, device, 0.3 if quick else 0.6, 0.02)
     z = sim.positions("fluid")[:, 2]
-    res.note = f"{len(z)} water particles; lowest at z = {z.min():.3f} m (floor at 0)"
+    if len(z) == 0:  # every water particle escaped and was removed (on_escape = "remove")
+        res.note = "no water particle left (all escaped and were removed)"
+    else:
+        res.note = f"{len(z)} water particles; lowest at z = {z.min():.3f} m (floor at 0)"
 
 
 def _leaves_domain(res, device, quick):
