@@ -381,3 +381,21 @@ def test_examples_run_at_a_tiny_size(tmp_path):
     assert os.path.exists(out / "trapezoid_bridge.usdc")
     assert main(["run", str(EXAMPLES / "column_on_cutwater.py"), "--device", "cpu", "--out", str(out), "--duration", "0.02", "--quiet",
                  "--no-usd"]) == 0
+
+
+def test_zero_domain_margin_and_lengths_of_whole_particles():
+    """friction_slide took domain_margin = 0 as "not set" (``or``) and gave the slope length (4 m);
+    floating_log rounded 0.6 m / 0.1 m = 6.000000000000001 up to 7 particles (notebook 02's tank
+    was 0.7 m wide, not 0.6 m). Lengths exact to float round-off, as the scene's own numbers."""
+    from warpmps.scenes._common import whole_cells
+
+    assert whole_cells(0.6, 0.1) == 6 and whole_cells(0.3, 0.1) == 3 and whole_cells(0.61, 0.1) == 7 and whole_cells(0.05, 0.1) == 1
+    span = {}
+    for m in (None, 0.0, 0.5):
+        sim = warpmps.Simulation("friction_slide", device="cpu", **({} if m is None else {"domain_margin": m}))
+        span[m] = np.array(sim.model.domain_hi) - np.array(sim.model.domain_lo)
+    np.testing.assert_allclose(span[0.5] - span[0.0], 1.0, atol=1e-6)  # 0.5 m on each side
+    np.testing.assert_allclose(span[None] - span[0.0], 2 * 4.0, atol=1e-6)  # the default: the slope length, 4 m
+    sim = warpmps.Simulation("floating_log", device="cpu", d0=0.1, trunk_length=0.6, trunk_diameter=0.2, root_length=0.0,
+                             margin=0.2, side_margin=0.2, depth=0.4)
+    assert sim.attrs["tank_length"] == pytest.approx(1.0) and sim.attrs["tank_width"] == pytest.approx(0.6)

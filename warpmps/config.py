@@ -302,7 +302,8 @@ class SolverConfig:
         escape_burst: with "remove", more than this many escapes in one step stop the run (a
             blow-up, not a splash); >= 0.
         escape_warn_fraction: with "remove", a warning once the escaped mass passes this fraction
-            of the initial water mass; [0, 1].
+            of the water mass, present plus escaped (in a closed tank, the initial water mass; with
+            an inflow it grows with the water let in); [0, 1].
         domain_margin [m]: guard domain = the scene's bounding box grown by this; None, or >= 0.
             None: 25 % of the box's largest side, or the scene's own margin (friction_slide: the
             wall length). The bridge scenes use twice their fall length whatever is given here.

@@ -590,8 +590,8 @@ class SolidForce(Diagnostic):
             adds a stage to the step: one pass over the water and body particles (about the cost
             of the number-density pass) per force; a batch cannot run it.
 
-    Series (all [3] in world axes: horizontal downstream, across, vertical up; instantaneous, at
-    the sample time, from the pair forces of kernels/deck_force.py: the water's pressure-gradient
+    Series (all [3] in world axes: horizontal downstream, across, vertical up; with
+    ``average="instant"`` at the sample time, with ``"interval"`` averaged over the interval before it; from the pair forces of kernels/deck_force.py: the water's pressure-gradient
     pair forces and the bodies' normal contact forces, friction and viscosity left out):
 
         ``{name}`` (N): F = F_water + F_logs, the force on the solid.
@@ -764,7 +764,7 @@ class ParticleAccounting:
     def diagnostics(self):
         parent = self
         specs = [("particles_added", "1", 0, "particles created since the start (inflow and log feeder)"),
-                 ("particles_removed", "1", 1, "particles removed by the outflow since the start"),
+                 ("particles_removed", "1", 1, "particles removed (by the outflow, and as escaped water) since the start"),
                  ("particles_active", "1", 2, "particles in the simulation (all kinds)"),
                  ("water_mass", "kg", 3, "mass of the water particles"),
                  ("mass_balance", "kg", 4, "M_water(t) - (M_water(0) + inflow - outflow), zero when nothing is lost")]

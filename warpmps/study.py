@@ -177,7 +177,7 @@ def error_vs_runtime(case, d0s, device=None, out=None, warmup=True, progress=Fal
 
     Args:
         case: a case with a metric (see ``METRICS``: hydrostatic, dam_break, dam_break_3d,
-            floating_log, friction_slide).
+            dam_break_small, floating_log, friction_slide).
         d0s: particle diameters (m), one run each, in the order given.
         device: 'cpu', 'cuda' or None (CUDA when present).
         out: a directory: writes ``out/CASE_error_vs_runtime.csv`` and ``.png``. None: write nothing.

@@ -19,7 +19,7 @@ Files (``out_dir``)
 - ``sweep.json``: the sweep's arguments (case, duration, hold time, members). A sweep started
   again into the same folder with the same arguments runs only the members without a summary;
   with other arguments it is refused.
-- ``members/m0000/CASE.h5``: each member's run file (the Recorder's, no USD), written at its end
+- ``members/m0000/CASE.h5``: each member's run file (the Recorder's, no USD), written when the run opens its files and at its end
   (also after a guard trip: the samples up to the last good state).
 - ``members/m0000/summary.json``: the member's summary with the duration and hold time it was
   made with, written atomically when it finishes (in a batched sweep, as its batch ends; on a
@@ -719,6 +719,8 @@ class Sweep:
         workers: worker processes of the local cluster (default: one per GPU on a CUDA sweep, else the CPU cores).
         progress: a tqdm line of members done.
         hold_time: seconds a log must be held at the deck to count as blocked (bridge cases).
+        batch: members of one parameter point advanced together in one batch (:class:`warpmps.batch.Batch`):
+            an integer in [1, 4096] or "auto" (as many as the device's memory holds); on the CPU always 1.
 
     ``run()`` runs the unfinished members and returns the :func:`table`. ``ran`` lists the
     members it ran this time, ``summaries`` every finished member's summary by index.

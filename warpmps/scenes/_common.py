@@ -38,6 +38,14 @@ def gravity_magnitude(solver) -> float:
     return math.sqrt(sum(v * v for v in solver.gravity))
 
 
+def whole_cells(length, d) -> int:
+    """The whole particles of size d (m) that cover ``length`` (m), rounded up: ceil(length / d), with
+    a float ratio a few ulps above a whole number (0.6 / 0.1 = 6.000000000000001) taken as that
+    number, so that a length of whole particles is not given one more."""
+    x = length / d
+    return int(math.ceil(x - 1e-9 * max(1.0, abs(x))))
+
+
 def free_fall_speed(solver, height) -> float:
     """sqrt(2 |g| height) (m/s), the speed after falling ``height`` (m); 1 m/s without gravity."""
     g = gravity_magnitude(solver)

@@ -4,7 +4,7 @@ A column of width a and height 2a stands against the wall x = 0 of a tank 4a lon
 ``tank_height_ratio`` a high, open top). The quasi-2D ``dam_break`` is a slab ``slab_layers`` particles thick between two side
 walls; ``dam_break_3d`` has a real width. Diagnostic: the surge-front position (m, measured from the
 wall behind the column) among water particles within a of the floor. Reference:
-``shared/data/dam_break_front.csv`` in T = t sqrt(2 g / a), Z = x / a.
+``warpmps/data/dam_break_front.csv`` (:func:`warpmps.validation.martin_moyce`) in T = t sqrt(2 g / a), Z = x / a.
 """
 
 from __future__ import annotations

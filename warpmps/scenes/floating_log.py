@@ -13,14 +13,13 @@ a floating body displaces its weight, so the submerged fraction is the specific 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..bodies import LogParams, log_params_of, log_shape
 from ..config import check_range
-from ._common import ModuleScene, free_fall_speed
+from ._common import ModuleScene, free_fall_speed, whole_cells
 
 DESCRIPTION = "one log (specific gravity 0.7) released in still water; submerged fraction vs Archimedes"
 
@@ -70,8 +69,8 @@ def build(b, p: Params, solver):
     shape = log_shape(log_params_of(p), solver.rho0)
     lo, hi = shape.points.min(0) - 0.5 * d, shape.points.max(0) + 0.5 * d
     span = hi - lo
-    nx = int(math.ceil((span[0] + 2 * p.margin) / d))
-    ny = int(math.ceil((span[1] + 2 * p.side_margin) / d))
+    nx = whole_cells(span[0] + 2 * p.margin, d)
+    ny = whole_cells(span[1] + 2 * p.side_margin, d)
     nz = max(1, round(p.depth / d))
     lx, ly, h = nx * d, ny * d, nz * d
     b.add_fluid_block((0, 0, 0), (lx, ly, h))

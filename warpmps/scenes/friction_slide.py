@@ -101,7 +101,7 @@ def build(b, p: Params, solver):
     shape = box_shape(p.box, d, p.specific_gravity * solver.rho0)
     z0 = -shape.points[:, 2].min() + 0.5 * d  # bottom particles touch the wall particles (r = d)
     b.add_body(shape, (0.0, 0.0, z0), quat_from_axis_angle((0, 0, 1), math.radians(p.yaw)), name="box")
-    b.domain_margin = solver.domain_margin or p.length
+    b.domain_margin = solver.domain_margin if solver.domain_margin is not None else p.length  # 0 is a margin too
     b.attrs.update({"angle_deg": p.angle, "mu": solver.friction_mu})
 
 

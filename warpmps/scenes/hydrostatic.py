@@ -12,8 +12,8 @@ alternation of the layers' pressures. Exact answer: p = rho g h, compared over
 settle_time <= t <= duration. The sensors hold steady but read 3-8 % below rho g h at d0 =
 0.02-0.01 m, a bias that refining does not remove: eq. 2's gradient is not exact on the packing
 the water settles into (extrapolating the surface particles' p = 0 to the water's edge made it
-worse; docs/validation.md, "Sensors that span the layers"). Probes sit at least 5 d0 below the
-surface.
+worse; docs/validation.md, "Sensors that span the layers"). At the defaults (d0 = 0.02 m) the
+probes sit at least 5 d0 below the surface (at a coarse d0 such as 0.05 m, 2-3 d0).
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..bodies import LogParams, log_params_of, log_shape, quat_from_axis_angle, quat_mul, quat_to_matrix
 from ..config import check_choice, check_range
-from ._common import ModuleScene, free_fall_speed
+from ._common import ModuleScene, free_fall_speed, whole_cells
 
 DESCRIPTION = "logs dropped crosswise onto one another and onto a floor, in air or water; no pass-through"
 
@@ -76,7 +76,7 @@ def build(b, p: Params, solver):
     shape = log_shape(log_params_of(p), solver.rho0)
     com = (shape.diameters[:, None] ** 3 * shape.points).sum(0) / np.sum(shape.diameters**3)
     half_len = np.max(np.linalg.norm(shape.points - com, axis=1)) + d
-    n = int(math.ceil((2 * half_len + 2 * p.margin) / d))
+    n = whole_cells(2 * half_len + 2 * p.margin, d)
     side = n * d
     rise = math.sin(math.radians(abs(p.tilt))) * half_len
     top = p.logs * (p.trunk_diameter + p.gap) + 2 * rise + 2 * d
