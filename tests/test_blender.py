@@ -148,6 +148,9 @@ def test_stage_info_older_layout(tmp_path):
         (dict(render="x.png", frames="0:2"), ["render", "'#'", "{frame}"]),
         (dict(render="x_{frame:zz}.png", frames="0:2"), ["render", "'{frame:zz}'", "not an integer format"]),
         (dict(render="x_{frame:s}.png", frame=1), ["render", "'{frame:s}'", "not an integer format"]),
+        (dict(render="x_{frame:.2f}.png", frame=1), ["render", "'{frame:.2f}'", "not an integer format"]),  # 1.00
+        (dict(render="x_{frame:c}.png", frame=1), ["render", "'{frame:c}'", "not an integer format"]),  # a control character
+        (dict(render="{frame:zz}/x_#.png", frames="0:2"), ["render", "'{frame:zz}'"]),  # in a folder of the path, too
         (dict(render="x.png", frame=1, blender=""), ["blender = ''", "WARPMPS_BLENDER", "PATH"]),
         (dict(render="x.png", frame=1, blender="  "), ["blender = '  '"]),
         (dict(render="x.png", frame=1, frames="0:2"), ["frame and frames"]),
@@ -371,7 +374,9 @@ def test_script_refuses_bad_input(tmp_path):
     for args, words in [([str(tmp_path / "missing.usdc")], "no such file"),
                         ([str(tmp_path / "missing.usdc"), "--view", "front"], "invalid choice"),
                         ([make_stage(tmp_path / "s.usda"), "--hide", "wall_q"], "known parts: floor, wall_y_min"),
-                        ([make_stage(tmp_path / "t.usda"), "--render", str(tmp_path / "a.png"), "--frame", "9"], "0..4")]:
+                        ([make_stage(tmp_path / "t.usda"), "--render", str(tmp_path / "a.png"), "--frame", "9"], "0..4"),
+                        ([make_stage(tmp_path / "u.usda"), "--render", str(tmp_path / "a_{frame:zz}.png"), "--frame", "1"],
+                         "not an integer format")]:
         r = subprocess.run(RUNNER + args, capture_output=True, text=True, timeout=120)
         assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
         assert "blender_open_stage: error:" in r.stderr and words in r.stderr

@@ -390,6 +390,9 @@ def test_zero_domain_margin_and_lengths_of_whole_particles():
     from warpmps.scenes._common import whole_cells
 
     assert whole_cells(0.6, 0.1) == 6 and whole_cells(0.3, 0.1) == 3 and whole_cells(0.61, 0.1) == 7 and whole_cells(0.05, 0.1) == 1
+    assert whole_cells(0.6 + 1e-7, 0.1) == 7 and whole_cells(1e-12, 0.1) == 1 and whole_cells(0.0, 0.1) == 0  # 1e-7 m over is over
+    with pytest.raises(ValueError, match="length = -0.1 m must be >= 0"):
+        whole_cells(-0.1, 0.1)
     span = {}
     for m in (None, 0.0, 0.5):
         sim = warpmps.Simulation("friction_slide", device="cpu", **({} if m is None else {"domain_margin": m}))

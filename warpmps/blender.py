@@ -88,7 +88,8 @@ def find_blender(explicit=None, script=None):
     """The command prefix that runs a script inside Blender (the script's arguments follow it), or
     None when none is found. explicit: a Blender executable or a Python with ``bpy`` (a file whose
     name starts with ``python``); None: ``$WARPMPS_BLENDER``, else ``blender`` on PATH. script:
-    the script to run (default: warpmps's ``blender_open_stage.py``)."""
+    the script to run (default: warpmps's ``blender_open_stage.py``). Raises ValueError for an
+    empty explicit path."""
     exe, _ = _locate(explicit)
     return None if exe is None else _command(exe, SCRIPT if script is None else os.fspath(script))
 
@@ -202,15 +203,23 @@ def has_frame_placeholder(path):
     return "#" in path or re.search(r"\{frame(:[^}]*)?\}", path) is not None
 
 
+INTEGER_FORMAT_TYPES = "dnboxX"
+"""The format types of ``{frame:SPEC}`` that write an integer (or none: ``{frame:04}``)."""
+
+
 def check_frame_fields(name, path):
-    """Refuses a ``{frame:SPEC}`` in path whose SPEC does not format an integer frame number (e.g.
-    ``{frame:zz}``), before Blender starts: the render would fail only after loading the stage."""
+    """Refuses a ``{frame:SPEC}`` in path whose SPEC does not write the frame number as an integer
+    (``{frame:zz}`` fails, ``{frame:.2f}`` writes 1.00, ``{frame:c}`` a control character), before
+    Blender starts: the render would fail or misname its files only after loading the stage."""
     for spec in re.findall(r"\{frame:([^}]*)\}", os.fspath(path)):
+        why = ""
         try:
             format(1, spec)
         except (ValueError, TypeError) as e:
-            raise ValueError(f"{name} = {os.fspath(path)!r}: '{{frame:{spec}}}' is not an integer format ({e}); "
-                             "use e.g. '{frame}', '{frame:04d}' or a run of '#'") from None
+            why = f" ({e})"
+        if why or (spec and spec[-1].isalpha() and spec[-1] not in INTEGER_FORMAT_TYPES) or "." in spec:
+            raise ValueError(f"{name} = {os.fspath(path)!r}: '{{frame:{spec}}}' is not an integer format{why}; "
+                             "use e.g. '{frame}', '{frame:04d}' or a run of '#'")
 
 
 def _check_hide(hide, parts):
@@ -287,7 +296,7 @@ def open_in_blender(usd_path, render=None, frame=None, frames=None, view="obliqu
     hidden = _check_hide(hide, info["boundary_parts"])
     if render is not None:
         render = _output_path("render", render, ".png")
-        check_frame_fields("render", os.path.basename(render))
+        check_frame_fields("render", render)  # the whole path: the Blender side substitutes over all of it
         if frame_range is not None and not has_frame_placeholder(os.path.basename(render)):
             raise ValueError(f"render = {render!r}: frames needs a '#' or '{{frame}}' in the file name")
     if save is not None:

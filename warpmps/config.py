@@ -303,7 +303,7 @@ class SolverConfig:
             blow-up, not a splash); >= 0.
         escape_warn_fraction: with "remove", a warning once the escaped mass passes this fraction
             of the water mass, present plus escaped (in a closed tank, the initial water mass; with
-            an inflow it grows with the water let in); [0, 1].
+            an inflow it grows with the water let in, and water taken out by an outflow leaves it); [0, 1].
         domain_margin [m]: guard domain = the scene's bounding box grown by this; None, or >= 0.
             None: 25 % of the box's largest side, or the scene's own margin (friction_slide: the
             wall length). The bridge scenes use twice their fall length whatever is given here.

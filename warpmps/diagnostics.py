@@ -767,7 +767,7 @@ class ParticleAccounting:
                  ("particles_removed", "1", 1, "particles removed (by the outflow, and as escaped water) since the start"),
                  ("particles_active", "1", 2, "particles in the simulation (all kinds)"),
                  ("water_mass", "kg", 3, "mass of the water particles"),
-                 ("mass_balance", "kg", 4, "M_water(t) - (M_water(0) + inflow - outflow), zero when nothing is lost")]
+                 ("mass_balance", "kg", 4, "M_water(t) - (M_water(0) + inflow - water removed by the outflow or as escaped), zero when nothing is lost")]
         out = []
         for k, (name, units, idx, doc) in enumerate(specs):
             d = Diagnostic()

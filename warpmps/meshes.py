@@ -604,7 +604,7 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
         tm = trimesh.load_mesh(str(path))
     except ImportError as exc:
         if getattr(exc, "name", None) == "charset_normalizer":  # trimesh guesses the encoding of text that is not UTF-8 with it
-            raise ValueError(f"cannot read mesh file {str(path)!r} as {ext}: it is neither a binary mesh of that format nor "
+            raise ValueError(f"cannot read mesh file {str(path)!r} as {ext}: it is no mesh of that format, binary or "
                              "UTF-8 text (a file of another kind, or a damaged one; for text in another encoding, trimesh "
                              "needs the optional `pip install charset-normalizer`)") from None
         raise  # another missing optional reader: as it is

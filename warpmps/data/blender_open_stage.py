@@ -107,10 +107,13 @@ def parse_args(argv):
     if a.frames is not None and not has_placeholder(a.render):
         raise UsageError(f"--frames needs a '#' or '{{frame}}' in --render PATH (got {a.render!r})")
     for spec in _FRAME_FIELD.findall(a.render or ""):
+        why = ""
         try:
             format(1, spec or "d")
         except (ValueError, TypeError) as e:
-            raise UsageError(f"--render {a.render!r}: '{{frame:{spec}}}' is not an integer format ({e})") from None
+            why = f" ({e})"
+        if why or (spec and spec[-1].isalpha() and spec[-1] not in "dnboxX") or "." in spec:
+            raise UsageError(f"--render {a.render!r}: '{{frame:{spec}}}' is not an integer format{why}")
     if a.save is not None and not a.save.lower().endswith(".blend"):
         raise UsageError(f"--save {a.save!r} must end in .blend")
     if not os.path.isfile(a.stage):

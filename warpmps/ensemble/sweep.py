@@ -720,7 +720,8 @@ class Sweep:
         progress: a tqdm line of members done.
         hold_time: seconds a log must be held at the deck to count as blocked (bridge cases).
         batch: members of one parameter point advanced together in one batch (:class:`warpmps.batch.Batch`):
-            an integer in [1, 4096] or "auto" (as many as the device's memory holds); on the CPU always 1.
+            an integer in [1, 4096], or "auto" (as many as the GPU's memory holds, at most 64; 1 on the
+            CPU, where a batch shares no work); default 1 (the command line's default is "auto").
 
     ``run()`` runs the unfinished members and returns the :func:`table`. ``ran`` lists the
     members it ran this time, ``summaries`` every finished member's summary by index.

@@ -41,9 +41,13 @@ def gravity_magnitude(solver) -> float:
 def whole_cells(length, d) -> int:
     """The whole particles of size d (m) that cover ``length`` (m), rounded up: ceil(length / d), with
     a float ratio a few ulps above a whole number (0.6 / 0.1 = 6.000000000000001) taken as that
-    number, so that a length of whole particles is not given one more."""
+    number, so that a length of whole particles is not given one more (a length at most 1e-9 of
+    itself over n d is n particles). At least 1 for a length > 0; length >= 0 and d > 0 (m)."""
+    if not (d > 0.0) or not (length >= 0.0):
+        raise ValueError(f"whole_cells: length = {length!r} m must be >= 0 and d = {d!r} m > 0")
     x = length / d
-    return int(math.ceil(x - 1e-9 * max(1.0, abs(x))))
+    n = int(math.ceil(x - 1e-9 * max(1.0, x)))
+    return max(n, 1) if length > 0.0 else 0
 
 
 def free_fall_speed(solver, height) -> float:
