@@ -203,21 +203,22 @@ def has_frame_placeholder(path):
     return "#" in path or re.search(r"\{frame(:[^}]*)?\}", path) is not None
 
 
-INTEGER_FORMAT_TYPES = "dnboxX"
-"""The format types of ``{frame:SPEC}`` that write an integer (or none: ``{frame:04}``)."""
+NON_INTEGER_TYPES = "ceEfFgG%"
+"""Format types an int accepts but that do not write it as an integer (``{frame:.2f}`` writes 1.00,
+``{frame:c}`` a control character); a precision without one is refused by format() itself."""
 
 
 def check_frame_fields(name, path):
     """Refuses a ``{frame:SPEC}`` in path whose SPEC does not write the frame number as an integer
-    (``{frame:zz}`` fails, ``{frame:.2f}`` writes 1.00, ``{frame:c}`` a control character), before
-    Blender starts: the render would fail or misname its files only after loading the stage."""
+    (e.g. ``{frame:zz}``, ``{frame:.2f}``), before Blender starts: the render would fail or misname
+    its files only after loading the stage."""
     for spec in re.findall(r"\{frame:([^}]*)\}", os.fspath(path)):
         why = ""
         try:
             format(1, spec)
         except (ValueError, TypeError) as e:
             why = f" ({e})"
-        if why or (spec and spec[-1].isalpha() and spec[-1] not in INTEGER_FORMAT_TYPES) or "." in spec:
+        if why or spec[-1:] in tuple(NON_INTEGER_TYPES):
             raise ValueError(f"{name} = {os.fspath(path)!r}: '{{frame:{spec}}}' is not an integer format{why}; "
                              "use e.g. '{frame}', '{frame:04d}' or a run of '#'")
 

@@ -590,9 +590,10 @@ class SolidForce(Diagnostic):
             adds a stage to the step: one pass over the water and body particles (about the cost
             of the number-density pass) per force; a batch cannot run it.
 
-    Series (all [3] in world axes: horizontal downstream, across, vertical up; with
-    ``average="instant"`` at the sample time, with ``"interval"`` averaged over the interval before it; from the pair forces of kernels/deck_force.py: the water's pressure-gradient
-    pair forces and the bodies' normal contact forces, friction and viscosity left out):
+    Series (all [3] in world axes: horizontal downstream, across, vertical up; at the sample time
+    with ``average="instant"``, averaged over the interval before it with ``"interval"``; from the
+    pair forces of kernels/deck_force.py: the water's pressure-gradient pair forces and the bodies'
+    normal contact forces, friction and viscosity left out):
 
         ``{name}`` (N): F = F_water + F_logs, the force on the solid.
         ``{name}_moment`` (N m): M = sum over pair forces F_ij on solid particle j of

@@ -112,7 +112,7 @@ def parse_args(argv):
             format(1, spec or "d")
         except (ValueError, TypeError) as e:
             why = f" ({e})"
-        if why or (spec and spec[-1].isalpha() and spec[-1] not in "dnboxX") or "." in spec:
+        if why or spec[-1:] in tuple("ceEfFgG%"):  # an int formats with these, but not as an integer
             raise UsageError(f"--render {a.render!r}: '{{frame:{spec}}}' is not an integer format{why}")
     if a.save is not None and not a.save.lower().endswith(".blend"):
         raise UsageError(f"--save {a.save!r} must end in .blend")
