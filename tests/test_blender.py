@@ -150,6 +150,7 @@ def test_stage_info_older_layout(tmp_path):
         (dict(render="x_{frame:s}.png", frame=1), ["render", "'{frame:s}'", "not an integer format"]),
         (dict(render="x_{frame:.2f}.png", frame=1), ["render", "'{frame:.2f}'", "not an integer format"]),  # 1.00
         (dict(render="x_{frame:c}.png", frame=1), ["render", "'{frame:c}'", "not an integer format"]),  # a control character
+        (dict(render="x_{frame:%}.png", frame=1), ["render", "'{frame:%}'", "not an integer format"]),  # 100.000000%
         (dict(render="{frame:zz}/x_#.png", frames="0:2"), ["render", "'{frame:zz}'"]),  # in a folder of the path, too
         (dict(render="x.png", frame=1, blender=""), ["blender = ''", "WARPMPS_BLENDER", "PATH"]),
         (dict(render="x.png", frame=1, blender="  "), ["blender = '  '"]),
