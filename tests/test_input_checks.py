@@ -449,7 +449,8 @@ def test_mesh_files_and_mesh_helpers_refuse_bad_input(tmp_path):
         with pytest.raises(ValueError, match=rf"cannot read mesh file .*garbage\{ext}' as \{ext} \(not such a file, or a damaged one\)"):
             meshes.load_mesh(bad)
     # text that is no mesh, and random bytes (neither binary STL nor UTF-8 text: without the optional
-    # charset_normalizer, trimesh raised "No module named 'charset_normalizer'"): one error naming the file
+    # charset_normalizer, trimesh raised "No module named 'charset_normalizer'"; now read as Latin-1 and refused by the
+    # parser): one error naming the file
     for name, data in (("words.obj", b"hello world\nnot a mesh\n"), ("words.stl", b"solid x\nfacet normal 0 0 1\nendsolid\n"),
                        ("noise.stl", bytes(np.random.default_rng(3).integers(0, 256, 300, dtype=np.uint8)))):
         bad = tmp_path / name

@@ -373,6 +373,45 @@ def test_stl_round_trip_through_trimesh(tmp_path):
     assert m.area() == pytest.approx(ball.area(), rel=F32)
 
 
+@pytest.mark.parametrize("fmt", ["obj", "off", "ascii_stl", "ascii_ply", "binary_ply"])
+def test_text_in_latin1_loads(tmp_path, fmt):
+    """A mesh file whose comment or name is Latin-1 (a European CAD tool's "Bruecke" with a u-umlaut byte
+    0xfc, not UTF-8): trimesh needed the optional charset_normalizer for it (the .ply header reader
+    refused it outright). The geometry is ASCII, so the box comes in whole: its volume and bounds are
+    exact (a 1 x 2 x 3 m box at (4, 5, 6); integers, no round-off)."""
+    pytest.importorskip("trimesh")
+    import struct
+
+    box = box_mesh((4, 5, 6), (5, 7, 9))
+    v, t = box.vertices, box.triangles
+    words = "Br\xfccke \xfcber den Bach"
+    num = lambda xs: " ".join(f"{float(x):g}" for x in xs)  # noqa: E731
+    if fmt == "obj":
+        text = f"# {words}\no {words}\n" + "".join(f"v {num(p)}\n" for p in v) + "".join(f"f {num(tri + 1)}\n" for tri in t)
+    elif fmt == "off":
+        text = f"OFF\n# {words}\n{len(v)} {len(t)} 0\n" + "".join(f"{num(p)}\n" for p in v) + "".join(f"3 {num(tri)}\n" for tri in t)
+    elif fmt == "ascii_stl":
+        facets = "".join("facet normal 0 0 0\nouter loop\n" + "".join(f"vertex {num(v[k])}\n" for k in tri) + "endloop\nendfacet\n" for tri in t)
+        text = f"solid {words}\n{facets}endsolid {words}\n"
+    head = (f"ply\nformat {'ascii' if fmt == 'ascii_ply' else 'binary_little_endian'} 1.0\ncomment {words}\nelement vertex {len(v)}\n"
+            f"property float x\nproperty float y\nproperty float z\nelement face {len(t)}\nproperty list uchar int vertex_indices\nend_header\n")
+    if fmt == "ascii_ply":
+        text = head + "".join(f"{num(p)}\n" for p in v) + "".join(f"3 {num(tri)}\n" for tri in t)
+    ext = {"ascii_stl": "stl", "ascii_ply": "ply", "binary_ply": "ply"}.get(fmt, fmt)
+    path = tmp_path / f"bruecke.{ext}"
+    if fmt == "binary_ply":  # the body stays binary: only the header is text
+        body = np.asarray(v, np.float32).tobytes() + b"".join(struct.pack("<B3i", 3, *map(int, tri)) for tri in t)
+        path.write_bytes(head.encode("latin-1") + body)
+    else:
+        path.write_bytes(text.encode("latin-1"))
+    with pytest.raises(UnicodeDecodeError):
+        path.read_bytes().decode("utf-8")  # the file is not UTF-8 (else the test would not test the fallback)
+    m = load_mesh(path).check_closed()
+    assert m.volume() == pytest.approx(6.0, rel=1e-12)  # integers: the exact volume
+    np.testing.assert_array_equal(m.vertices.min(axis=0), [4, 5, 6])
+    np.testing.assert_array_equal(m.vertices.max(axis=0), [5, 7, 9])
+
+
 def test_load_mesh_errors(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match=r"model\.fbx.*allowed: .*\.usd.*\.stl"):
         load_mesh(tmp_path / "model.fbx")

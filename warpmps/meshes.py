@@ -22,6 +22,7 @@ Every mesh here is expected to be closed with outward-facing triangles: the righ
 from __future__ import annotations
 
 import dataclasses
+import io
 import itertools
 import math
 import os
@@ -578,6 +579,8 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
       the file's geometry as one mesh (trimesh merges duplicate vertices, so an STL triangle soup
       becomes a connected mesh); the coordinates are taken as metres. A ``.glb`` is Y up by the
       glTF specification and is turned to Z up as a Y-up USD stage is; the others are taken as Z up.
+      Text that is not UTF-8 (a comment or name in Latin-1 or cp1252) is read as Latin-1: the numbers and
+      keywords are ASCII, so the geometry is the same (for ``.ply`` only the header is text).
 
     ``name`` defaults to the file name (with the prim path for a single USD prim). The result is
     validated (finite, indices in range) but not checked for closedness: see
@@ -601,13 +604,17 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
     except ImportError as exc:
         raise ImportError(f"loading {path.suffix} meshes ({str(path)!r}) needs trimesh: {_TRIMESH_HINT}") from exc
     try:
-        tm = trimesh.load_mesh(str(path))
-    except ImportError as exc:
-        if getattr(exc, "name", None) == "charset_normalizer":  # trimesh guesses the encoding of text that is not UTF-8 with it
-            raise ValueError(f"cannot read mesh file {str(path)!r} as {ext}: it is no mesh of that format, binary or "
-                             "UTF-8 text (a file of another kind, or a damaged one; for text in another encoding, trimesh "
-                             "needs the optional `pip install charset-normalizer`)") from None
-        raise  # another missing optional reader: as it is
+        try:
+            tm = trimesh.load_mesh(str(path))
+        except (ImportError, UnicodeDecodeError) as exc:
+            # text that is not UTF-8: trimesh guesses its encoding with the optional charset_normalizer (an
+            # ImportError without it), and its PLY header reader decodes UTF-8 only. The numbers and keywords of
+            # these formats are ASCII, so any 8-bit reading gives the same geometry: read it as Latin-1
+            # (comments and names in cp1252 or Latin-1 from European CAD tools) and hand trimesh UTF-8.
+            if isinstance(exc, ImportError) and getattr(exc, "name", None) != "charset_normalizer":
+                raise  # another missing optional reader: as it is
+            tm = trimesh.load_mesh(io.BytesIO(_latin1_as_utf8(path.read_bytes(), ext)), file_type=ext[1:],
+                                   resolver=trimesh.resolvers.FilePathResolver(str(path)))
     except OSError:  # a file that cannot be opened: as it is
         raise
     except Exception as exc:  # trimesh's parsers raise KeyError, ValueError, ... on a file that is not what its name says
@@ -621,6 +628,19 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
     if ext == ".glb":  # glTF 2.0: +Y up
         v = _y_up_to_z_up(v)
     return TriangleMesh(v, np.asarray(tm.faces, dtype=np.int64), name or path.name)
+
+
+def _latin1_as_utf8(data: bytes, ext: str) -> bytes:
+    """A text mesh file's bytes read as Latin-1 and written as UTF-8 (every byte is a Latin-1 character,
+    so this never fails; ASCII is unchanged). For ``.ply`` only the header (to ``end_header``) is text:
+    a binary PLY's body is kept byte for byte."""
+    if ext == ".ply":
+        end = data.find(b"end_header")
+        if end >= 0:
+            nl = data.find(b"\n", end)
+            cut = len(data) if nl < 0 else nl + 1
+            return data[:cut].decode("latin-1").encode("utf-8") + data[cut:]
+    return data.decode("latin-1").encode("utf-8")
 
 
 def _y_up_to_z_up(v):
