@@ -14,13 +14,14 @@ run() {  # label root args...
   PYTHONPATH=$root:${PYTHONPATH:-} timeout ${T_RUN:-170} python3 "$root/benchmarks/throughput.py" --device cuda --label "$label" --json "$OUT/throughput.json" "$@" >> "$OUT/throughput_$label.log" 2>&1
   echo "$label $* rc=$?" >> "$OUT/runs.txt"
 }
-# VERSIONS: label=root pairs (default: before=$BEFORE after=this checkout)
-for pair in ${VERSIONS:-before=${BEFORE:-.before} after=$PWD}; do
-  part=${pair%%=*}
-  root=${pair#*=}
-  run "$part" "$root" --particles 1000000 --steps 100 --stages
-  run "$part" "$root" --particles 1000000 --flow 0.15
-  run "$part" "$root" --case bridge --steps 200 --stages
+# VERSIONS: label=root pairs (default: before=$BEFORE after=this checkout). The versions take turns at
+# each measurement, so that a call cut short still holds before-and-after pairs of what it measured.
+for what in "--particles 1000000 --steps 100 --stages" "--particles 1000000 --flow 0.15" "--case bridge --steps 200 --stages"; do
+  for pair in ${VERSIONS:-before=${BEFORE:-.before} after=$PWD}; do
+    part=${pair%%=*}
+    root=${pair#*=}
+    run "$part" "$root" $what
+  done
 done
 cat "$OUT/runs.txt"
 grep -h '^{' "$OUT"/throughput_*.log 2>/dev/null | python3 -c "import sys,json; [print(r.get('label'), r.get('case'), r.get('particles'), round(r.get('ms_per_step', 0), 3), '%.4g' % r.get('particle_steps_per_s', 0)) for r in map(json.loads, sys.stdin)]"
