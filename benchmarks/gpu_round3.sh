@@ -23,11 +23,15 @@ case $phase in
     VERSIONS="before=.before after=.after18" T_RUN=${T_RUN:-120} OUT=$OUT/a18 bash benchmarks/gpu_before_after.sh > "$OUT/a18.log" 2>&1
     ;;
   b22)
+    # the two versions take turns (stage tables first, then the 10 s runs), so a call cut short keeps pairs
     for pair in before22=.before22 head=$PWD; do
       label=${pair%%=*}; root=${pair#*=}
       PYTHONPATH=$root:${PYTHONPATH:-} timeout 100 python3 "$root/benchmarks/throughput.py" --device cuda --case bridge --steps 200 --stages \
         --label "$label" --json "$OUT/b22_throughput.json" >> "$OUT/b22_$label.log" 2>&1
       echo "$label stages rc=$?" >> "$OUT/runs.txt"
+    done
+    for pair in before22=.before22 head=$PWD; do
+      label=${pair%%=*}; root=${pair#*=}
       PYTHONPATH=$root:${PYTHONPATH:-} timeout 150 python3 "$root/benchmarks/bridge_run.py" --device cuda --duration ${T_BRIDGE:-10} \
         --out "$OUT/b22_run_$label" >> "$OUT/b22_$label.log" 2>&1
       echo "$label bridge_run rc=$?" >> "$OUT/runs.txt"
