@@ -412,6 +412,34 @@ def test_text_in_latin1_loads(tmp_path, fmt):
     np.testing.assert_array_equal(m.vertices.max(axis=0), [5, 7, 9])
 
 
+def test_a_missing_optional_reader_is_named_not_called_damage(tmp_path, monkeypatch):
+    """An ImportError of another optional reader than charset_normalizer comes through as it is (it names
+    what to install), and a .glb that is not UTF-8 where text is expected is not reread as Latin-1 (it
+    is binary): refused as a damaged file."""
+    trimesh = pytest.importorskip("trimesh")
+    path = tmp_path / "pier.glb"
+    path.write_bytes(b"glTF\x02\x00\x00\x00")
+
+    def missing(*args, **kwargs):
+        exc = ModuleNotFoundError("No module named 'some_reader'")
+        exc.name = "some_reader"
+        raise exc
+
+    monkeypatch.setattr(trimesh, "load_mesh", missing)
+    with pytest.raises(ModuleNotFoundError, match="some_reader"):
+        load_mesh(path)
+    calls = []
+
+    def not_utf8(*args, **kwargs):
+        calls.append(args)
+        raise UnicodeDecodeError("utf-8", b"\xfc", 0, 1, "invalid start byte")
+
+    monkeypatch.setattr(trimesh, "load_mesh", not_utf8)
+    with pytest.raises(ValueError, match=r"cannot read mesh file .*pier\.glb' as \.glb \(not such a file, or a damaged one\)"):
+        load_mesh(path)
+    assert len(calls) == 1  # read once, not again as Latin-1
+
+
 def test_load_mesh_errors(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match=r"model\.fbx.*allowed: .*\.usd.*\.stl"):
         load_mesh(tmp_path / "model.fbx")

@@ -613,9 +613,11 @@ def load_mesh(path, prim_path=None, name=None) -> TriangleMesh:
             # (comments and names in cp1252 or Latin-1 from European CAD tools) and hand trimesh UTF-8.
             if isinstance(exc, ImportError) and getattr(exc, "name", None) != "charset_normalizer":
                 raise  # another missing optional reader: as it is
+            if ext == ".glb":
+                raise  # binary glTF: no text to reread (refused below as a damaged file)
             tm = trimesh.load_mesh(io.BytesIO(_latin1_as_utf8(path.read_bytes(), ext)), file_type=ext[1:],
                                    resolver=trimesh.resolvers.FilePathResolver(str(path)))
-    except OSError:  # a file that cannot be opened: as it is
+    except (OSError, ImportError):  # a file that cannot be opened, another missing optional reader: as they are
         raise
     except Exception as exc:  # trimesh's parsers raise KeyError, ValueError, ... on a file that is not what its name says
         raise ValueError(f"cannot read mesh file {str(path)!r} as {ext} (not such a file, or a damaged one): {type(exc).__name__}: {exc}") from None
